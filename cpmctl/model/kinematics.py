@@ -88,6 +88,9 @@ def output_jacobian_dot_qd_k(q, qd, P, out):
 def inverse_kinematics_k(y, P, elbow_sign, q):
     """Closed-form q with h(q) = y. ``elbow_sign`` +1 or -1 picks the branch sign(q3).
 
+    Of the two waist solutions it returns the one with the wrist in front of the waist axis
+    (a2 cos q2 + a3 cos(q2 + q3) > 0), the CPM's working side.
+
     Returns 0 on success, 1 if the wrist point is out of reach, 2 if it is on the waist axis
     (q1 undefined). On failure q is left unchanged.
     """

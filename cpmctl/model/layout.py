@@ -1,6 +1,6 @@
 """The one definition of the packed model-parameter vector ``P`` that every kernel reads.
 
-Numba kernels take plain float64 arrays, never Python objects. :func:`cpmctl.model.pack` turns
+Numba kernels take plain float64 arrays (the index helpers are jitted so kernels can call them), never Python objects. :func:`cpmctl.model.pack` turns
 a validated :class:`~cpmctl.config.robot.RobotParams` into ``P`` once, at start-up; kernels index
 it with these constants. All values are SI (m, rad, kg, kg m^2, N, V, s).
 
@@ -9,6 +9,8 @@ Actuator order: 0 shoulder, 1 elbow, 2 wrist (they drive joints 2, 3, 4 of the p
 """
 
 from __future__ import annotations
+
+from numba import njit
 
 N_JOINTS = 4
 N_ACTUATORS = 3
@@ -28,6 +30,7 @@ PI_PER_LINK = 10
 PI_LEN = PI_PER_LINK * N_JOINTS  # 40
 
 
+@njit(cache=True, inline="always")
 def pi_index(link: int, k: int) -> int:
     """Index in ``P`` of inertial parameter ``k`` (0..9) of ``link`` (0..3)."""
     return PI0 + PI_PER_LINK * link + k
@@ -39,6 +42,7 @@ ACT_A, ACT_H, ACT_BETA, ACT_L, ACT_DMIN, ACT_DMAX = range(6)
 ACT_PER = 6
 
 
+@njit(cache=True, inline="always")
 def act_index(actuator: int, k: int) -> int:
     """Index in ``P`` of field ``k`` (ACT_A..ACT_DMAX) of ``actuator`` (0 shoulder..2 wrist)."""
     return ACT0 + ACT_PER * actuator + k
@@ -53,6 +57,7 @@ MOT_R, MOT_RHO, MOT_JM, MOT_B, MOT_K = range(5)
 MOT_PER = 5
 
 
+@njit(cache=True, inline="always")
 def mot_index(joint: int, k: int) -> int:
     """Index in ``P`` of motor field ``k`` (MOT_R..MOT_K) of ``joint`` (0 waist..3 wrist)."""
     return MOT0 + MOT_PER * joint + k
