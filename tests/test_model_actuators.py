@@ -42,9 +42,9 @@ def test_derivatives_match_finite_differences(model):
             e = np.zeros(4)
             e[i + 1] = eps
             fd1 = (model.actuator_extension(q + e)[i] - model.actuator_extension(q - e)[i]) / (2 * eps)
-            fd2 = (model.actuator_extension_derivatives(q + e)[0][i] - model.actuator_extension_derivatives(q - e)[0][i]) / (
-                2 * eps
-            )
+            fd2 = (
+                model.actuator_extension_derivatives(q + e)[0][i] - model.actuator_extension_derivatives(q - e)[0][i]
+            ) / (2 * eps)
             assert dl[i] == pytest.approx(fd1, rel=1e-7)
             assert ddl[i] == pytest.approx(fd2, rel=1e-5, abs=1e-9)
 

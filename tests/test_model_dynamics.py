@@ -10,8 +10,8 @@ import pytest
 
 from cpmctl.model import layout as L
 from cpmctl.model.inertia import actuator_pi_k, stroke_average_actuator_pi
-from cpmctl.model.robot_model import RobotModel, actuator_mass_data
 from cpmctl.model.rigid_body import potential_energy
+from cpmctl.model.robot_model import RobotModel, actuator_mass_data
 
 
 def random_q(rng, model, margin=0.02):
@@ -34,7 +34,9 @@ def test_coriolis_is_christoffel_of_mass_matrix(model):
     for _ in range(10):
         q = random_q(rng, model)
         qd = rng.normal(scale=0.5, size=4)
-        dM = np.array([(model.mass_matrix(q + eps * e) - model.mass_matrix(q - eps * e)) / (2 * eps) for e in np.eye(4)])
+        dM = np.array(
+            [(model.mass_matrix(q + eps * e) - model.mass_matrix(q - eps * e)) / (2 * eps) for e in np.eye(4)]
+        )
         # c_k = sum_ij (dM_kj/dq_i - 1/2 dM_ij/dq_k) qd_i qd_j
         c = np.einsum("ikj,i,j->k", dM, qd, qd) - 0.5 * np.einsum("kij,i,j->k", dM, qd, qd)
         # bias(q, qd) - bias(q, 0) is C~ q'; remove the motor damping part, which is not inertial.
@@ -63,7 +65,7 @@ def test_gravity_is_a_gradient_field(model):
     q0 = np.array([0.3, 0.6, -1.6, 1.2])
     t = np.linspace(0, 2 * np.pi, 4001)
     path = q0 + np.outer(np.cos(t), [0, 0.3, 0.2, 0.1]) + np.outer(np.sin(t), [0.2, 0.1, 0.3, 0.2])
-    work = sum(G(0.5 * (a + b)) @ (b - a) for a, b in zip(path[:-1], path[1:]))
+    work = sum(G(0.5 * (a + b)) @ (b - a) for a, b in zip(path[:-1], path[1:], strict=True))
     scale = np.abs([G(p) for p in path]).max() * 0.6
     assert abs(work) < 1e-6 * scale
 
@@ -145,8 +147,12 @@ def test_stroke_average_matches_point_mass_sum(model):
         np.testing.assert_allclose(avg[i], acc, rtol=2e-4, atol=1e-7)
         # And the varying inertia really varies over the stroke (the nominal model's error source).
         lo, hi = np.zeros(10), np.zeros(10)
-        actuator_pi_k(i, math.acos((a * a + h * h - (Lh + d0) ** 2) / (2 * a * h)) - beta, P, angles[i], m_h[i], m_r[i], lo)
-        actuator_pi_k(i, math.acos((a * a + h * h - (Lh + d1) ** 2) / (2 * a * h)) - beta, P, angles[i], m_h[i], m_r[i], hi)
+        actuator_pi_k(
+            i, math.acos((a * a + h * h - (Lh + d0) ** 2) / (2 * a * h)) - beta, P, angles[i], m_h[i], m_r[i], lo
+        )
+        actuator_pi_k(
+            i, math.acos((a * a + h * h - (Lh + d1) ** 2) / (2 * a * h)) - beta, P, angles[i], m_h[i], m_r[i], hi
+        )
         assert np.linalg.norm(hi[1:4] - lo[1:4]) > 0.05 * np.linalg.norm(avg[i][1:4])
 
 

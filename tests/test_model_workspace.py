@@ -23,7 +23,9 @@ def test_circle_feasible_at_100_mm_per_s(model, name):
     centre, Y = CIRCLES[name]
     w = SPEED / R  # theta'
     V = model.voltage_limit
-    worst = dict(volt=0.0, joint_margin=math.inf, stroke_margin=math.inf, sin_act=math.inf, sin_elbow=math.inf, cond=0.0)
+    worst = dict(
+        volt=0.0, joint_margin=math.inf, stroke_margin=math.inf, sin_act=math.inf, sin_elbow=math.inf, cond=0.0
+    )
     q = np.zeros(4)
     jdq = np.empty(4)
     for th in np.linspace(0, 2 * np.pi, 721):
@@ -41,8 +43,14 @@ def test_circle_feasible_at_100_mm_per_s(model, name):
         lim = model.joint_limits
         worst["joint_margin"] = min(worst["joint_margin"], np.min(q - lim[:, 0]), np.min(lim[:, 1] - q))
         d = model.actuator_extension(q)
-        worst["stroke_margin"] = min(worst["stroke_margin"], np.min(d - model.stroke[:, 0]), np.min(model.stroke[:, 1] - d))
-        betas = [model.params.actuators.shoulder.beta, model.params.actuators.elbow.beta, model.params.actuators.wrist.beta]
+        worst["stroke_margin"] = min(
+            worst["stroke_margin"], np.min(d - model.stroke[:, 0]), np.min(model.stroke[:, 1] - d)
+        )
+        betas = [
+            model.params.actuators.shoulder.beta,
+            model.params.actuators.elbow.beta,
+            model.params.actuators.wrist.beta,
+        ]
         worst["sin_act"] = min(worst["sin_act"], min(math.sin(q[i + 1] + betas[i]) for i in range(3)))
         worst["sin_elbow"] = min(worst["sin_elbow"], abs(math.sin(q[2])))
         worst["cond"] = max(worst["cond"], np.linalg.cond(J))

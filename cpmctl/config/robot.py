@@ -79,7 +79,8 @@ class Actuator:
     L: float = param(unit="m", rule=gt(0), doc="pin-to-pin length at zero extension (housing)")
     stroke: tuple[float, ...] = param(unit="m", shape=(2,), rule=each(ge(0)), doc="[d_min, d_max]")
     housing_angle: float = param(
-        unit="rad", rule=between(-2 * math.pi, 2 * math.pi),
+        unit="rad",
+        rule=between(-2 * math.pi, 2 * math.pi),
         doc="direction of the housing pivot in the parent link's DH frame (x axis = 0)",
     )
     housing_mass: float = param(unit="kg", rule=ge(0), doc="motor + housing, spread over L from the pivot")

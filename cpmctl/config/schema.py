@@ -102,9 +102,7 @@ def _join(path: str, key: str | int) -> str:
 
 
 def _type_name(v: Any) -> str:
-    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean"}.get(
-        type(v), type(v).__name__
-    )
+    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean"}.get(type(v), type(v).__name__)
 
 
 def _scalar(ctx: _Ctx, path: str, tp: type, v: Any) -> Any:

@@ -40,9 +40,7 @@ def body_pi(mass: float, com, inertia_com) -> np.ndarray:
     c = np.asarray(com, dtype=float)
     Ic = np.asarray(inertia_com, dtype=float)
     Io = Ic + mass * (c @ c * np.eye(3) - np.outer(c, c))
-    return np.array(
-        [mass, *(mass * c), Io[0, 0], Io[0, 1], Io[0, 2], Io[1, 1], Io[1, 2], Io[2, 2]], dtype=float
-    )
+    return np.array([mass, *(mass * c), Io[0, 0], Io[0, 1], Io[0, 2], Io[1, 1], Io[1, 2], Io[2, 2]], dtype=float)
 
 
 @njit(cache=True)
@@ -102,7 +100,7 @@ def stroke_average_actuator_pi(P: np.ndarray, housing_angles, m_housing, m_rod) 
     for i in range(N_ACTUATORS):
         a, h, L, beta = (P[act_index(i, k)] for k in (ACT_A, ACT_H, ACT_L, ACT_BETA))
         d0, d1 = P[act_index(i, ACT_DMIN)], P[act_index(i, ACT_DMAX)]
-        for x, w in zip(nodes, weights):
+        for x, w in zip(nodes, weights, strict=True):
             d = 0.5 * (d1 - d0) * x + 0.5 * (d1 + d0)
             c = (a * a + h * h - (L + d) ** 2) / (2 * a * h)
             q = math.acos(max(-1.0, min(1.0, c))) - beta

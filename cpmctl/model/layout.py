@@ -1,6 +1,7 @@
 """The one definition of the packed model-parameter vector ``P`` that every kernel reads.
 
-Numba kernels take plain float64 arrays (the index helpers are jitted so kernels can call them), never Python objects. :func:`cpmctl.model.pack` turns
+Numba kernels take plain float64 arrays, never Python objects (the index helpers below are
+jitted so that kernels can call them). :func:`cpmctl.model.pack` turns
 a validated :class:`~cpmctl.config.robot.RobotParams` into ``P`` once, at start-up; kernels index
 it with these constants. All values are SI (m, rad, kg, kg m^2, N, V, s).
 

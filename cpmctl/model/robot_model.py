@@ -133,9 +133,7 @@ class RobotModel:
         for i, name in enumerate(ACTUATORS):
             lo, hi = self.stroke[i]
             if not lo <= d[i] <= hi:
-                raise ModelError(
-                    f"d[{i}] = {d[i]:.6g} m is outside the {name} actuator stroke [{lo:g}, {hi:g}] m"
-                )
+                raise ModelError(f"d[{i}] = {d[i]:.6g} m is outside the {name} actuator stroke [{lo:g}, {hi:g}] m")
         out = np.empty(3)
         joint_angles_from_extension_k(d, self.P, out)
         return out
