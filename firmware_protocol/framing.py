@@ -1,0 +1,194 @@
+"""Serial (UART) framing: the same (CAN id, data) frames, byte-stuffed with COBS, checked with
+CRC-16/CCITT-FALSE, delimited by 0x00 (SPEC.md, "Serial framing"). Pure, no I/O.
+
+Wire form of one frame::
+
+    0x00  COBS( id_lo id_hi  data[0..8]  crc_hi crc_lo )  0x00
+
+``id`` is the 11-bit CAN id as a little-endian u16 (bits 11..15 zero); the CRC covers id and
+data. A 0x00 is sent before and after every frame, so garbage on the line spoils only itself:
+the decoder treats the bytes between two delimiters as one candidate frame, drops it if it is
+damaged, counts why, and goes on with the next.
+"""
+
+from __future__ import annotations
+
+from .errors import FramingError
+from .frame import MAX_CAN_ID, MAX_DATA_LENGTH, Frame
+
+DELIMITER = 0x00
+CRC_INIT = 0xFFFF
+CRC_POLY = 0x1021  # x^16 + x^12 + x^5 + 1, MSB first, no reflection, no final xor
+MIN_RAW = 2 + 2  # id + crc, no data
+MAX_RAW = 2 + MAX_DATA_LENGTH + 2
+MAX_ENCODED = MAX_RAW + 1  # COBS adds one byte per 254
+
+
+def _crc_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ CRC_POLY) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return tuple(table)
+
+
+_CRC_TABLE = _crc_table()
+
+
+def crc16_ccitt(data: bytes, crc: int = CRC_INIT) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF); check value of b"123456789" is 0x29B1."""
+    table = _CRC_TABLE
+    for b in data:
+        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ b]
+    return crc
+
+
+def cobs_encode(data: bytes) -> bytes:
+    """Consistent-overhead byte stuffing: the result contains no 0x00."""
+    out = bytearray(b"\x00")
+    code_at = 0
+    code = 1
+    n = len(data)
+    for i, b in enumerate(data):
+        if b:
+            out.append(b)
+            code += 1
+            if code == 0xFF:  # a full block of 254 non-zero bytes
+                out[code_at] = code
+                if i + 1 < n:
+                    code_at = len(out)
+                    out.append(0)
+                    code = 1
+                else:
+                    return bytes(out)
+        else:
+            out[code_at] = code
+            code_at = len(out)
+            out.append(0)
+            code = 1
+    out[code_at] = code
+    return bytes(out)
+
+
+def cobs_decode(encoded: bytes) -> bytes:
+    """Undo :func:`cobs_encode`. Raises :class:`FramingError` (kind ``cobs``) if malformed."""
+    out = bytearray()
+    i = 0
+    n = len(encoded)
+    while i < n:
+        code = encoded[i]
+        if code == 0:
+            raise FramingError("cobs", f"0x00 inside the frame at byte {i}")
+        end = i + code
+        if end > n:
+            raise FramingError("cobs", f"code {code} at byte {i} runs past the end ({n} bytes)")
+        block = encoded[i + 1:end]
+        if 0 in block:
+            raise FramingError("cobs", f"0x00 inside the block starting at byte {i}")
+        out += block
+        i = end
+        if code != 0xFF and i < n:
+            out.append(0)
+    return bytes(out)
+
+
+def encode_serial_frame(frame: Frame) -> bytes:
+    """The bytes to write for one frame, both delimiters included."""
+    raw = frame.can_id.to_bytes(2, "little") + frame.data
+    raw += crc16_ccitt(raw).to_bytes(2, "big")
+    return b"\x00" + cobs_encode(raw) + b"\x00"
+
+
+def decode_serial_frame(encoded: bytes) -> Frame:
+    """Decode the bytes between two delimiters. Raises :class:`FramingError` with ``kind`` one of
+    ``oversize``, ``cobs``, ``short``, ``crc``, ``header``."""
+    if len(encoded) > MAX_ENCODED:
+        raise FramingError("oversize", f"{len(encoded)} bytes, at most {MAX_ENCODED}")
+    raw = cobs_decode(encoded)
+    if len(raw) < MIN_RAW:
+        raise FramingError("short", f"{len(raw)} bytes after COBS, at least {MIN_RAW}")
+    if len(raw) > MAX_RAW:
+        raise FramingError("oversize", f"{len(raw)} bytes after COBS, at most {MAX_RAW}")
+    body, crc = raw[:-2], int.from_bytes(raw[-2:], "big")
+    want = crc16_ccitt(body)
+    if crc != want:
+        raise FramingError("crc", f"CRC 0x{crc:04x}, computed 0x{want:04x}")
+    can_id = int.from_bytes(body[:2], "little")
+    if can_id > MAX_CAN_ID:
+        raise FramingError("header", f"CAN id 0x{can_id:04x} exceeds 0x7ff")
+    return Frame(can_id, body[2:])
+
+
+_COUNTER_OF_KIND = {"cobs": "cobs_error", "short": "short_frame", "crc": "crc_error",
+                    "header": "bad_header", "oversize": "oversize"}
+
+
+class StreamDecoder:
+    """Feed it bytes in any chunks; it returns the frames completed so far.
+
+    Resynchronises on every 0x00. Counters: ``frames`` (good), ``cobs_error``, ``short_frame``,
+    ``crc_error``, ``bad_header``, ``oversize`` (more than MAX_ENCODED bytes without a delimiter;
+    the rest up to the next 0x00 is skipped, so memory stays bounded), and ``bytes_dropped``
+    (bytes of every rejected candidate). Empty candidates (two delimiters in a row) are idle
+    line, not errors.
+    """
+
+    __slots__ = ("counters", "_buf", "_skipping", "last_error")
+
+    def __init__(self) -> None:
+        self.counters = {"frames": 0, "cobs_error": 0, "short_frame": 0, "crc_error": 0,
+                         "bad_header": 0, "oversize": 0, "bytes_dropped": 0}
+        self._buf = bytearray()
+        self._skipping = False
+        self.last_error: FramingError | None = None
+
+    @property
+    def errors(self) -> int:
+        c = self.counters
+        return (c["cobs_error"] + c["short_frame"] + c["crc_error"] + c["bad_header"]
+                + c["oversize"])
+
+    @property
+    def pending(self) -> int:
+        """Bytes held of a frame not yet delimited."""
+        return len(self._buf)
+
+    def feed(self, data: bytes) -> list[Frame]:
+        frames: list[Frame] = []
+        start = 0
+        n = len(data)
+        while start <= n:
+            z = data.find(b"\x00", start)
+            part = data[start:] if z < 0 else data[start:z]
+            if self._skipping:
+                self.counters["bytes_dropped"] += len(part)
+            elif len(self._buf) + len(part) > MAX_ENCODED:
+                self._reject(FramingError("oversize", "no delimiter within "
+                                                      f"{MAX_ENCODED} bytes"), len(self._buf) + len(part))
+                self._buf.clear()
+                self._skipping = True
+            else:
+                self._buf += part
+            if z < 0:
+                break
+            # a delimiter: the candidate frame is complete
+            if self._skipping:
+                self._skipping = False
+            elif self._buf:
+                candidate = bytes(self._buf)
+                self._buf.clear()
+                try:
+                    frames.append(decode_serial_frame(candidate))
+                except FramingError as err:
+                    self._reject(err, len(candidate))
+                else:
+                    self.counters["frames"] += 1
+            start = z + 1
+        return frames
+
+    def _reject(self, err: FramingError, nbytes: int) -> None:
+        self.counters[_COUNTER_OF_KIND[err.kind]] += 1
+        self.counters["bytes_dropped"] += nbytes
+        self.last_error = err
