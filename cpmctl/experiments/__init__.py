@@ -1,0 +1,1 @@
+"""The paper's experiments reproduced through the real pipeline (issue 7)."""
