@@ -3,11 +3,14 @@ CRC-16/CCITT-FALSE, delimited by 0x00 (SPEC.md, "Serial framing"). Pure, no I/O.
 
 Wire form of one frame::
 
-    0x00  COBS( id_lo id_hi  data[0..8]  crc_hi crc_lo )  0x00
+    0x00  COBS( hdr_lo hdr_hi  data[0..8]  crc_hi crc_lo )  0x00
 
-``id`` is the 11-bit CAN id as a little-endian u16 (bits 11..15 zero); the CRC covers id and
-data. A 0x00 is sent before and after every frame, so garbage on the line spoils only itself:
-the decoder treats the bytes between two delimiters as one candidate frame, drops it if it is
+``hdr`` is a little-endian u16: bits 0..10 the CAN id, bits 11..14 the data length, bit 15
+zero. The CRC covers header and data. The length in the header matters: with a CRC alone, a
+frame whose CRC ends in 0x00 would still check out after losing or gaining one trailing 0x00.
+
+A 0x00 is sent before and after every frame, so garbage on the line spoils only itself: the
+decoder treats the bytes between two delimiters as one candidate frame, drops it if it is
 damaged, counts why, and goes on with the next.
 """
 
@@ -96,7 +99,7 @@ def cobs_decode(encoded: bytes) -> bytes:
 
 def encode_serial_frame(frame: Frame) -> bytes:
     """The bytes to write for one frame, both delimiters included."""
-    raw = frame.can_id.to_bytes(2, "little") + frame.data
+    raw = (frame.can_id | (len(frame.data) << 11)).to_bytes(2, "little") + frame.data
     raw += crc16_ccitt(raw).to_bytes(2, "big")
     return b"\x00" + cobs_encode(raw) + b"\x00"
 
@@ -115,10 +118,12 @@ def decode_serial_frame(encoded: bytes) -> Frame:
     want = crc16_ccitt(body)
     if crc != want:
         raise FramingError("crc", f"CRC 0x{crc:04x}, computed 0x{want:04x}")
-    can_id = int.from_bytes(body[:2], "little")
-    if can_id > MAX_CAN_ID:
-        raise FramingError("header", f"CAN id 0x{can_id:04x} exceeds 0x7ff")
-    return Frame(can_id, body[2:])
+    header = int.from_bytes(body[:2], "little")
+    data = body[2:]
+    if header >> 15 or (header >> 11) != len(data):
+        raise FramingError("header", f"header 0x{header:04x} does not describe {len(data)} "
+                                     "data bytes (bits 11..14 length, bit 15 zero)")
+    return Frame(header & MAX_CAN_ID, data)
 
 
 _COUNTER_OF_KIND = {"cobs": "cobs_error", "short": "short_frame", "crc": "crc_error",
