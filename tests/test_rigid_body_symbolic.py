@@ -154,14 +154,14 @@ def evaluate(poly, qd, qdd) -> float:
 
 
 @pytest.fixture(scope="module")
-def model():
+def random_arm():
     geo = [0.22, 0.38, 0.31, 0.11]
     links = random_links(2024)
     return geo, links, pack(geo, links)
 
 
-def test_euler_lagrange_matches_generated_kernels(model):
-    geo, links, P = model
+def test_euler_lagrange_matches_generated_kernels(random_arm):
+    geo, links, P = random_arm
     rng = np.random.default_rng(7)
     zero = np.zeros(4)
     for _ in range(6):
@@ -175,8 +175,8 @@ def test_euler_lagrange_matches_generated_kernels(model):
         np.testing.assert_allclose(rb.coriolis_vector(q, qd, P), c_ref, rtol=0, atol=1e-9 * np.abs(c_ref).max())
 
 
-def test_potential_matches_com_heights(model):
-    geo, links, P = model
+def test_potential_matches_com_heights(random_arm):
+    geo, links, P = random_arm
     q = np.array([0.4, -0.3, 1.1, -0.6])
     height = 0.0
     for T, (m, c, _i) in zip(frames([sp.Float(x) for x in q], [sp.Float(x) for x in geo]), links, strict=True):
