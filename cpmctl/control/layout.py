@@ -49,11 +49,12 @@ PID_GAINS_LEN = 20
 
 # --- PID state --------------------------------------------------------------------------------
 PS_ARC_REF = 0  # reference arc position s_ref [m] (theta = s_ref / r for a circle)
-PS_STARTED = 1  # 0 before the first call; the first call sets s_ref = pi(h(q)) unless preset
+PS_REF_STARTED = 1  # 0 before the first call, which sets s_ref = pi(h(q)); preset 1 to choose s_ref
 PS_INTEGRAL = 2  # (4) integral of (q_ref - q) dt [rad s]
 PS_ARC = 6  # unwrapped measured arc position (diagnostics) [m]
 PS_PI_PREV = 7  # raw measured pi at the previous call [m]
-PID_STATE_LEN = 8
+PS_ARC_STARTED = 8  # 0 before the first call that could evaluate pi
+PID_STATE_LEN = 9
 
 # --- diagnostics, shared by both controllers ---------------------------------------------------
 D_XI = 0  # (6) xi = [lam1, lam1', lam2, lam2', lam3, lam3'] (20), interleaved; m, m/s, rad, rad/s

@@ -1,0 +1,74 @@
+# cpmctl controller configuration. SI units throughout (m, rad, V, s).
+# Schema: cpmctl/config/controller.py (top level) and cpmctl/config/control.py (paths, controllers).
+# `cpmctl config check config/controller.yaml` validates it.
+
+model: cpm.yaml          # the nominal model the controller believes (relative to this file)
+
+# Paths: circles (16)-(19). frame = the circle's axes in the output frame {Y1, Y2, Y3}; it must be
+# orthonormal and right-handed (Y_c3 = Y_c1 x Y_c2). NOTE the paper's Fig. 3 caption prints
+# Y_c3 = [0 1 0], which is left-handed; the right-handed normal is [0 -1 0] (MODEL_NOTES item 3).
+paths:
+  paper-fig3:            # vertical circle: robust vs state feedback
+    kind: circle
+    centre: [0.5, 0.0, 0.0]
+    radius: 0.1
+    frame:
+      Y_c1: [1.0, 0.0, 0.0]
+      Y_c2: [0.0, 0.0, 1.0]
+      Y_c3: [0.0, -1.0, 0.0]
+    psi: 0.0
+  paper-fig4:            # horizontal circle: path following vs PID trajectory tracking
+    kind: circle
+    centre: [0.0, 0.5, 0.1]
+    radius: 0.1
+    frame:
+      Y_c1: [1.0, 0.0, 0.0]
+      Y_c2: [0.0, 1.0, 0.0]
+      Y_c3: [0.0, 0.0, 1.0]
+    psi: 0.0
+
+controllers:
+  # Transversal loop, xi = [lam1, lam1', lam2, lam2', lam3, lam3'] (20): cylinder [m], plane [m],
+  # pitch [rad] errors and their rates. lam1 = (yc1^2 + yc2^2 - r^2) / (2 r) ~ the radial error [m].
+  transversal:
+    # K (3x6), shared by state feedback (v_perp = K xi) and the robust law (27). Each channel:
+    # lam'' = -450 lam - 45 lam', closed-loop poles -15 and -30 rad/s (all six poles of
+    # A_perp + B_perp K: -15, -15, -15, -30, -30, -30), well below the 1 kHz loop and ~50 Hz
+    # velocity filter.
+    K:
+      - [-450.0, -45.0, 0.0, 0.0, 0.0, 0.0]
+      - [0.0, 0.0, -450.0, -45.0, 0.0, 0.0]
+      - [0.0, 0.0, 0.0, 0.0, -450.0, -45.0]
+    # Robust terms of (27): v_perp = (K + K0) xi + K1 xi/||xi|| (||xi|| >= mu),
+    # (K + K0) xi + (K1/mu^2) ||xi|| xi (||xi|| < mu); K2 = K1/mu^2 by construction.
+    # K0 stiffens the positions: K + K0 gives lam'' = -900 lam - 45 lam', poles -22.5 +- 19.8j.
+    # K1 pushes each position back with up to 20 m/s^2 (rad/s^2); inside the boundary layer
+    # mu = 2 mm its gain falls off as ||xi||/mu^2 (peak stiffness K1/mu = 1e4 1/s^2 at ||xi|| = mu).
+    robust:
+      K0:
+        - [-450.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        - [0.0, 0.0, -450.0, 0.0, 0.0, 0.0]
+        - [0.0, 0.0, 0.0, 0.0, -450.0, 0.0]
+      K1:
+        - [-20.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        - [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]
+        - [0.0, 0.0, 0.0, 0.0, -20.0, 0.0]
+      mu: 0.002
+  # Tangential PI (24) on the arc speed eta_2^2: speed-error poles s^2 + 80 s + 1600 (-40, -40).
+  # The integral carries the unmodelled along-path drag (motor damping, friction), several m/s^2.
+  tangential:
+    Kp: 80.0             # 1/s
+    Ki: 1600.0           # 1/s^2
+    integral_limit: 20.0 # m/s^2, clamp on |Ki * integral|
+    speed_ref: 0.1       # m/s, default eta_2^2ref (a run may override it)
+  # Independent-joint PID trajectory tracking (baseline, Sec. V), joints waist, shoulder, elbow, wrist.
+  pid:
+    Kp: [200.0, 1200.0, 940.0, 680.0]      # V/rad
+    Ki: [1000.0, 6000.0, 4700.0, 3400.0]   # V/(rad s)
+    Kd: [5.0, 30.0, 23.5, 17.0]            # V s/rad
+    integral_limit: 6.0                    # V, clamp on |Ki_i * integral_i|
+  # When any of these trips, the controller outputs 0 V and reports SINGULAR.
+  singularity:
+    margin_floor: 1.0e-3     # rcond_1(beta) (PID: of J(q_ref)); ~0.08..0.12 on the paper's circles
+    centre_tolerance: 0.005  # m, distance from the circle's axis where pi (19) is undefined
+    authority_floor: 0.005   # m/rad, |dl/dq| of an actuator; ~0.055..0.075 on the paper's circles

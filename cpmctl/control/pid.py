@@ -1,0 +1,173 @@
+"""Baseline: independent-joint PID trajectory tracking with inverse kinematics (paper Sec. V).
+
+  theta(t) advances at theta' = eta_2^2ref / r; here the reference is held as the arc position
+  s_ref = r theta, advancing at eta_2^2ref, so that any curve parametrised by arc length fits.
+  y_ref  = sigma(s_ref)                                   (17)
+  q_ref  = IK(y_ref), closed form, one fixed elbow branch sign(q3) = gains[PG_ELBOW]
+  q'_ref = J^-1(q_ref) d sigma/dt,  d sigma/dt = (d sigma / d arc) eta_2^2ref    (MODEL_NOTES item 8)
+  u_i    = Kp_i (q_ref,i - q_i) + Kd_i (q'_ref,i - q'_i) + Ki_i integral(q_ref,i - q_i) dt
+
+The integral of each joint is clamped to |Ki_i integral_i| <= integral_limit and frozen while
+u_i is clipped in the direction of its error (conditional integration). The same xi / eta
+diagnostics as the path follower are computed from the measured q, q', so runs are comparable.
+u = 0 is output when the reference is out of reach (F_IK), when J(q_ref) is near singular
+(rcond_1 below the floor, F_SINGULAR) or on non-finite values.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from cpmctl.control.layout import (
+    D_AUTHORITY,
+    D_DISTANCE,
+    D_ETA,
+    D_MARGIN,
+    D_QREF,
+    D_RHO_C,
+    D_U_RAW,
+    D_XI,
+    D_XI_NORM,
+    DIAG_LEN,
+    F_IK,
+    F_NONFINITE,
+    F_PATH,
+    F_SATURATED,
+    F_SINGULAR,
+    F_ZERO_OUTPUT,
+    PG_ELBOW,
+    PG_ILIM,
+    PG_KD,
+    PG_KI,
+    PG_KP,
+    PG_MARGIN_FLOOR,
+    PG_SPEED_REF,
+    PG_VLIM,
+    PS_ARC,
+    PS_ARC_REF,
+    PS_ARC_STARTED,
+    PS_INTEGRAL,
+    PS_PI_PREV,
+    PS_REF_STARTED,
+    W_ACT,
+    W_DSIG,
+    W_INFO,
+    W_LU,
+    W_PHI,
+    W_PIV,
+    W_QDREF,
+    W_QREF,
+    W_RHS,
+    W_SIG,
+    W_TMP,
+    W_X,
+)
+from cpmctl.control.linalg import lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
+from cpmctl.control.tfl import all_finite_k, finish_k, m4, transversal_states_k, unwrap_arc_k, virtual_output_k
+from cpmctl.model.actuators import actuator_maps_k
+from cpmctl.model.kinematics import inverse_kinematics_k, output_jacobian_k
+from cpmctl.paths.kernels import path_point_k
+from cpmctl.paths.layout import INFO_DISTANCE, INFO_PERIOD, INFO_REGULARITY, PATH_OK, PATH_UNKNOWN_KIND
+
+
+@njit(cache=True)
+def pid_track_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work, u_out, diag_out):
+    """One control cycle of the PID trajectory tracker: (q, q', dt, state) -> (u [V], diag); flags.
+
+    Arrays as :func:`cpmctl.control.tfl.path_follow_step_k`, with gains (PID_GAINS_LEN,) and
+    state (PID_STATE_LEN,) of :mod:`cpmctl.control.layout`. dt = 0 evaluates without advancing
+    the reference or the integrators. Allocates nothing.
+    """
+    for i in range(DIAG_LEN):
+        diag_out[i] = 0.0
+    for i in range(4):
+        u_out[i] = 0.0
+    if not (all_finite_k(q, 4) and all_finite_k(qd, 4) and math.isfinite(dt)):
+        return finish_k(F_NONFINITE, u_out, diag_out)
+    flags = 0
+    # measured xi / eta, for comparison with the path follower
+    status = virtual_output_k(q, qd, P, path_kind, path_params, work)
+    if status == PATH_UNKNOWN_KIND:
+        return finish_k(F_PATH, u_out, diag_out)
+    xi = diag_out[D_XI : D_XI + 6]
+    speed = transversal_states_k(work, xi)
+    n2 = 0.0
+    for c in range(6):
+        n2 += xi[c] * xi[c]
+    diag_out[D_XI_NORM] = math.sqrt(n2)
+    info = work[W_INFO : W_INFO + 4]
+    if status == PATH_OK:
+        unwrap_arc_k(work[W_PHI], info[INFO_PERIOD], state, PS_ARC_STARTED, PS_ARC, PS_PI_PREV)
+    diag_out[D_ETA] = state[PS_ARC]
+    diag_out[D_ETA + 1] = speed
+    diag_out[D_DISTANCE] = info[INFO_DISTANCE]
+    diag_out[D_RHO_C] = info[INFO_REGULARITY]
+    act = work[W_ACT : W_ACT + 9].reshape((3, 3))
+    actuator_maps_k(q, P, act[0], act[1], act[2])
+    auth = math.inf
+    for k in range(3):
+        auth = min(auth, abs(act[1, k]))
+    diag_out[D_AUTHORITY] = auth
+
+    # reference: s_ref -> sigma -> q_ref (IK), q'_ref = J^-1 sigma' eta_ref
+    if state[PS_REF_STARTED] == 0.0:
+        state[PS_ARC_REF] = work[W_PHI] if status == PATH_OK else 0.0
+        state[PS_REF_STARTED] = 1.0
+    sig = work[W_SIG : W_SIG + 4]
+    dsig = work[W_DSIG : W_DSIG + 4]
+    qref = work[W_QREF : W_QREF + 4]
+    qdref = work[W_QDREF : W_QDREF + 4]
+    path_point_k(path_kind, path_params, state[PS_ARC_REF], sig, dsig)
+    if inverse_kinematics_k(sig, P, gains[PG_ELBOW], qref) != 0:
+        return finish_k(flags | F_IK, u_out, diag_out)
+    for i in range(4):
+        diag_out[D_QREF + i] = qref[i]
+    lu = m4(work, W_LU)
+    piv = work[W_PIV : W_PIV + 4]
+    rhs = work[W_RHS : W_RHS + 4]
+    tmp = work[W_TMP : W_TMP + 4]
+    output_jacobian_k(qref, P, lu)
+    nj = norm1_k(lu, 4)
+    margin = 0.0
+    if lu_factor_k(lu, piv, 4):
+        jinv = m4(work, W_X)
+        lu_inverse_k(lu, piv, jinv, rhs, tmp, 4)
+        margin = 1.0 / (nj * norm1_k(jinv, 4))
+        if not math.isfinite(margin):
+            margin = 0.0
+    diag_out[D_MARGIN] = margin
+    if not (margin >= gains[PG_MARGIN_FLOOR]):
+        return finish_k(flags | F_SINGULAR, u_out, diag_out)
+    vref = gains[PG_SPEED_REF]
+    for i in range(4):
+        rhs[i] = dsig[i] * vref  # d sigma / dt
+    lu_solve_k(lu, piv, rhs, qdref, 4)
+
+    # independent-joint PID with saturation and conditional integration
+    vlim = gains[PG_VLIM]
+    ilim = gains[PG_ILIM]
+    for i in range(4):
+        e = qref[i] - q[i]
+        ui = (gains[PG_KP + i] * e + gains[PG_KD + i] * (qdref[i] - qd[i])
+              + gains[PG_KI + i] * state[PS_INTEGRAL + i])
+        diag_out[D_U_RAW + i] = ui
+        if not math.isfinite(ui):
+            flags |= F_NONFINITE
+            continue
+        saturated = ui > vlim or ui < -vlim
+        if saturated:
+            flags |= F_SATURATED
+            ui = vlim if ui > 0.0 else -vlim
+        u_out[i] = ui
+        if not (saturated and e * ui > 0.0):
+            s = state[PS_INTEGRAL + i] + e * dt
+            ki = gains[PG_KI + i]
+            if ki > 0.0:
+                lim = ilim / ki
+                s = min(max(s, -lim), lim)
+            state[PS_INTEGRAL + i] = s
+    if not (flags & F_ZERO_OUTPUT):
+        state[PS_ARC_REF] += vref * dt
+    return finish_k(flags, u_out, diag_out)
