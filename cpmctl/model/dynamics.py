@@ -20,7 +20,7 @@ from numba import njit
 
 from cpmctl.model.actuators import actuator_maps_k
 from cpmctl.model.layout import MOT_B, MOT_JM, MOT_K, MOT_R, MOT_RHO, N_ACTUATORS, mot_index
-from cpmctl.model.rigid_body import rb_coriolis, rb_gravity, rb_mass_matrix, rb_mass_matrix_partials
+from cpmctl.model.rigid_body import rb_coriolis, rb_gravity, rb_mass_matrix_and_partials
 
 
 def make_scratch():
@@ -55,8 +55,7 @@ def add_motor_terms_k(q, qd, P, act, M, bias, A):
 @njit(cache=True)
 def combined_model_k(q, qd, P, M, bias, A, dD, g, act):
     """M (4,4), bias = C~(q,q') q' + G(q) (4,), A (4,4) of (15). dD, g, act: scratch arrays."""
-    rb_mass_matrix(q, P, M)
-    rb_mass_matrix_partials(q, P, dD)
+    rb_mass_matrix_and_partials(q, P, M, dD)
     rb_coriolis(q, qd, dD, bias)
     rb_gravity(q, P, g)
     for i in range(4):
