@@ -1,0 +1,245 @@
+"""Schema of the daemon's sections of ``config/controller.yaml``: loop, estimator, safety, hold,
+jog, stop, transport, socket, state directory, telemetry and flight recorder.
+
+Every value is SI (m, rad, s, V, Hz). The top-level :class:`~cpmctl.config.controller.ControllerConfig`
+(law engineer) carries these sections next to ``model:``, ``paths:`` and ``controllers:``; every
+section has defaults, so a controller.yaml without them gives a working development daemon.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from cpmctl.config.schema import between, each, ge, gt, param
+
+Err = Callable[[str, str], None]
+
+
+def _cpu_list(v: str) -> str | None:
+    """'' (leave affinity alone) or a comma-separated list of CPU numbers, e.g. '1' or '2,3'."""
+    if v == "":
+        return None
+    parts = v.split(",")
+    if not all(p.strip().isdigit() for p in parts):
+        return f"must be '' or a comma-separated list of CPU numbers like '1' or '2,3', got {v!r}"
+    return None
+
+
+def _socket_path(v: str) -> str | None:
+    if not v.startswith("/") and not v.startswith("./"):
+        return f"must be a filesystem path (absolute, or starting with ./), got {v!r}"
+    if len(v.encode()) > 107:
+        return f"is {len(v.encode())} bytes long; a Unix socket path must be at most 107 bytes"
+    return None
+
+
+def nonempty(v: str) -> str | None:
+    return None if v.strip() else "must not be empty"
+
+
+@dataclass(frozen=True)
+class RealtimeConfig:
+    """Opt-in real-time scheduling (never in tests; a spinning FIFO thread starves a small box)."""
+
+    sched_fifo: bool = param(default=False, doc="run the loop thread SCHED_FIFO")
+    priority: int = param(default=80, rule=between(1, 99), doc="SCHED_FIFO priority")
+    cpus: str = param(default="", rule=_cpu_list, doc="CPU affinity, e.g. '1' or '2,3'; '' = unchanged")
+    mlockall: bool = param(default=False, doc="lock all current and future pages in RAM")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The fixed-rate loop: absolute deadlines on the monotonic clock, sleep then spin."""
+
+    rate_hz: float = param(unit="Hz", default=1000.0, rule=between(10.0, 10000.0))
+    spin_us: float = param(
+        unit="us", default=200.0, rule=between(0.0, 5000.0),
+        doc="sleep until this long before the deadline, then spin (busy-wait) to it",
+    )
+    max_consecutive_misses: int = param(
+        default=20, rule=ge(1), doc="FAULT after this many consecutive missed cycles (overruns)"
+    )
+    realtime: RealtimeConfig = param(default=RealtimeConfig())
+
+    @property
+    def period(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.rate_hz
+
+    def _check(self, err: Err) -> None:
+        if self.spin_us * 1e-6 >= self.period:
+            err("spin_us", f"must be shorter than the period ({self.period * 1e6:g} us), got {self.spin_us:g}")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Encoders -> q (l_i^-1 of (14)) and q' (first-order low-pass of the finite difference)."""
+
+    velocity_cutoff_hz: float = param(
+        unit="Hz", default=50.0, rule=gt(0.0),
+        doc="cutoff of the first-order low-pass on the finite-difference velocity",
+    )
+    stroke_tolerance: float = param(
+        unit="m", default=0.001, rule=ge(0.0),
+        doc="an extension further than this outside the stroke is an implausible reading",
+    )
+    max_extension_rate: float = param(
+        unit="m/s", default=0.25, rule=gt(0.0), doc="|d d_i / dt| above this is an implausible reading"
+    )
+    max_waist_rate: float = param(
+        unit="rad/s", default=3.0, rule=gt(0.0), doc="|q1'| (joint, after the worm gear) above this is implausible"
+    )
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The supervisor's limits; each violation latches FAULT with a code and a reason."""
+
+    stale_cycles: int = param(default=5, rule=ge(1), doc="FAULT after this many cycles without fresh encoder data")
+    joint_limit_tolerance: float = param(
+        unit="rad", default=0.0, rule=ge(0.0), doc="soft joint limits = cpm.yaml joint_limits widened by this"
+    )
+    stroke_margin: float = param(
+        unit="m", default=0.002, rule=ge(0.0), doc="soft stroke limits = actuator stroke shrunk by this"
+    )
+    deviation_limit: float = param(
+        unit="m", default=0.010, rule=gt(0.0), doc="path-deviation (following-error) bound at standstill"
+    )
+    deviation_per_speed: float = param(
+        unit="s", default=0.05, rule=ge(0.0), doc="the bound grows by this times the path speed |eta_2^2|"
+    )
+    approach_timeout: float = param(
+        unit="s", default=20.0, rule=ge(0.0),
+        doc="FAULT if the path-deviation check has not armed (error below the bound) by then; 0 = never",
+    )
+    singularity_margin_floor: float = param(
+        default=1e-4, rule=ge(0.0), doc="FAULT when rcond_1(beta) (TFL) or rcond_1(J) (PID) falls below this"
+    )
+    enable_timeout: float = param(
+        unit="s", default=0.5, rule=gt(0.0), doc="the firmware must report ENABLED this soon after ENABLE"
+    )
+    controlled_stop_time: float = param(
+        unit="s", default=0.3, rule=ge(0.0),
+        doc="category-1 faults hold the pose this long before 0 V and DISABLE",
+    )
+    max_bus_errors: int = param(default=1, rule=ge(1), doc="FAULT after this many CAN bus errors")
+
+
+@dataclass(frozen=True)
+class HoldConfig:
+    """Joint-space servo of HOLD and JOG: u = A^-1 (M (kp e + kd e' + ki int e) + C~ q' + G)."""
+
+    natural_frequency: tuple[float, ...] = param(
+        unit="rad/s", shape=(4,), default=(15.0, 15.0, 15.0, 15.0), rule=each(gt(0.0))
+    )
+    damping_ratio: float = param(default=1.0, rule=gt(0.0))
+    integral_rate: float = param(
+        unit="1/s", default=2.0, rule=ge(0.0), doc="ki = omega^2 * integral_rate (0 = PD only)"
+    )
+    integral_limit: float = param(
+        unit="rad", default=0.02, rule=ge(0.0), doc="|integral_rate * int e dt| <= this"
+    )
+
+
+@dataclass(frozen=True)
+class JogConfig:
+    """Velocity-bounded, lease-based jog (a lapsed lease ends in HOLD)."""
+
+    max_joint_velocity: tuple[float, ...] = param(
+        unit="rad/s", shape=(4,), default=(0.3, 0.3, 0.3, 0.5), rule=each(gt(0.0))
+    )
+    max_cartesian_velocity: float = param(unit="m/s", default=0.05, rule=gt(0.0))
+    lease: float = param(
+        unit="s", default=0.2, rule=between(0.01, 0.2), doc="a jog lapses to HOLD unless renewed within this"
+    )
+    max_lead: float = param(
+        unit="rad", default=0.05, rule=gt(0.0), doc="the jog reference never runs further than this ahead of q"
+    )
+
+
+@dataclass(frozen=True)
+class StopConfig:
+    """Controlled stop (STOPPING): ramp the path speed reference to 0, then HOLD."""
+
+    deceleration: float = param(unit="m/s^2", default=0.25, rule=gt(0.0))
+    settle_speed: float = param(
+        unit="m/s", default=0.003, rule=gt(0.0), doc="HOLD once the ramp is at 0 and |eta_2^2| is below this"
+    )
+    timeout: float = param(unit="s", default=3.0, rule=gt(0.0), doc="HOLD anyway this long after the ramp ends")
+
+
+@dataclass(frozen=True)
+class TransportConfig:
+    """The link to the firmware: serial (COBS frames) or CAN (any python-can interface)."""
+
+    kind: str = param(default="serial", choices=("serial", "can"))
+    port: str = param(default="/dev/ttyUSB0", rule=nonempty, doc="serial device or pyserial URL")
+    baudrate: int = param(default=2_000_000, rule=gt(0))
+    can_interface: str = param(default="socketcan", rule=nonempty, doc="python-can interface name")
+    can_channel: str = param(default="can0", rule=nonempty)
+    can_bitrate: int = param(default=1_000_000, rule=gt(0))
+    handshake_timeout: float = param(unit="s", default=2.0, rule=gt(0.0), doc="version answer / first frame")
+    watchdog_timeout: float = param(
+        unit="s", default=0.05, rule=between(0.002, 1.0), doc="firmware watchdog, set at start-up"
+    )
+
+
+@dataclass(frozen=True)
+class SocketConfig:
+    """The control socket (a Unix domain socket, mode 0660; no network port)."""
+
+    path: str = param(default="/run/cpmctl/control.sock", rule=_socket_path)
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    """Per-cycle records written off the hot path (bounded queue, drop counter)."""
+
+    enabled: bool = param(default=False)
+    directory: str = param(default="", doc="'' = <state_dir>/telemetry")
+    formats: str = param(default="csv", rule=nonempty, doc="comma-separated: csv, mcap")
+    decimation: int = param(default=1, rule=ge(1), doc="write every n-th cycle")
+    queue_size: int = param(default=4096, rule=ge(16))
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Flight recorder: a ring of the last seconds of cycles, dumped to the state directory on a fault."""
+
+    enabled: bool = param(default=True)
+    seconds: float = param(unit="s", default=5.0, rule=between(0.1, 120.0))
+
+
+@dataclass(frozen=True)
+class RuntimeSections:
+    """The daemon's sections, as one object (also usable without the law's sections, in tests)."""
+
+    loop: LoopConfig = param(default=LoopConfig())
+    estimator: EstimatorConfig = param(default=EstimatorConfig())
+    safety: SafetyConfig = param(default=SafetyConfig())
+    hold: HoldConfig = param(default=HoldConfig())
+    jog: JogConfig = param(default=JogConfig())
+    stop: StopConfig = param(default=StopConfig())
+    transport: TransportConfig = param(default=TransportConfig())
+    socket: SocketConfig = param(default=SocketConfig())
+    state_dir: str = param(default="/var/lib/cpmctl", rule=nonempty)
+    telemetry: TelemetryConfig = param(default=TelemetryConfig())
+    recorder: RecorderConfig = param(default=RecorderConfig())
+
+
+RUNTIME_KEYS = tuple(RuntimeSections.__dataclass_fields__)
+
+
+def runtime_sections(cfg: object) -> RuntimeSections:
+    """The runtime sections of a loaded controller config (attributes of the same names)."""
+    if isinstance(cfg, RuntimeSections):
+        return cfg
+    defaults = RuntimeSections()
+    return RuntimeSections(**{k: getattr(cfg, k, getattr(defaults, k)) for k in RUNTIME_KEYS})
+
+
+def seconds_to_cycles(seconds: float, period: float) -> int:
+    """Whole control cycles covering ``seconds`` (at least 1)."""
+    return max(1, int(math.ceil(seconds / period - 1e-9)))

@@ -1,0 +1,117 @@
+"""The fixed-rate loop: absolute deadlines on the monotonic clock, hybrid sleep-then-spin wait.
+
+Deadlines are D_k = t_0 + k T (integer nanoseconds, so they never drift). Before each cycle the
+loop sleeps until ``spin`` before the deadline (the kernel's timer slack makes a plain sleep
+late by tens of microseconds), then spins on the clock to the deadline itself.
+
+Overrun policy: a cycle that ends after the next deadline, or a wake-up later than a whole
+period, skips ahead to the next deadline still in the future; the deadlines skipped are counted
+as missed cycles. ``timing.consecutive_misses`` counts the missed cycles since the last cycle
+that finished on time; the controller FAULTs when it reaches ``loop.max_consecutive_misses``.
+
+Time is injectable (``clock``, ``sleep``) so the deadline arithmetic is tested without a real clock.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from cpmctl.runtime.stats import LoopStats
+
+
+class LoopTiming:
+    """What the loop knows about the cycle being run (updated in place, never reallocated)."""
+
+    __slots__ = ("cycle", "deadline_ns", "wake_ns", "period_error_ns", "last_exec_ns",
+                 "consecutive_misses", "missed")
+
+    def __init__(self) -> None:
+        self.cycle = 0  # cycles run so far (this one excluded)
+        self.deadline_ns = 0  # the deadline this cycle serves
+        self.wake_ns = 0  # when it woke up
+        self.period_error_ns = 0  # wake - deadline, >= 0 except for a clock that steps back
+        self.last_exec_ns = 0  # execution time of the previous cycle
+        self.consecutive_misses = 0
+        self.missed = 0  # missed cycles in total
+
+
+class FixedRateLoop:
+    """Run ``body(timing) -> bool`` at ``rate_hz`` until it returns False or :meth:`stop` is called."""
+
+    def __init__(
+        self,
+        rate_hz: float,
+        spin_us: float = 200.0,
+        stats: LoopStats | None = None,
+        clock: Callable[[], int] = time.monotonic_ns,
+        sleep: Callable[[float], None] = time.sleep,
+    ):
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.spin_ns = int(spin_us * 1e3)
+        self.stats = stats if stats is not None else LoopStats(rate_hz)
+        self.clock = clock
+        self.sleep = sleep
+        self.timing = LoopTiming()
+        self._running = False
+
+    @property
+    def period(self) -> float:
+        """Period [s]."""
+        return self.period_ns * 1e-9
+
+    def stop(self) -> None:
+        """Make :meth:`run` return after the current cycle (safe from a signal handler)."""
+        self._running = False
+
+    def wait_until(self, deadline_ns: int) -> int:
+        """Sleep, then spin, until ``deadline_ns``; returns the wake-up time."""
+        clock = self.clock
+        remaining = deadline_ns - clock()
+        if remaining > self.spin_ns:
+            self.sleep((remaining - self.spin_ns) * 1e-9)
+        now = clock()
+        while now < deadline_ns:
+            now = clock()
+        return now
+
+    def run(self, body: Callable[[LoopTiming], bool], start_ns: int | None = None) -> None:
+        """The loop. The first deadline is one period after ``start_ns`` (default: now)."""
+        T = self.period_ns
+        tm = self.timing
+        stats = self.stats
+        clock = self.clock
+        deadline = (clock() if start_ns is None else start_ns) + T
+        self._running = True
+        while self._running:
+            wake = self.wait_until(deadline)
+            late = wake - deadline
+            if late >= T:  # woke up after one or more later deadlines: serve the latest
+                skipped = late // T
+                deadline += skipped * T
+                self._missed(skipped)
+            tm.deadline_ns = deadline
+            tm.wake_ns = wake
+            tm.period_error_ns = wake - deadline
+            keep = body(tm)
+            end = clock()
+            exec_ns = end - wake
+            stats.add_cycle(tm.period_error_ns, exec_ns)
+            tm.last_exec_ns = exec_ns
+            tm.cycle += 1
+            deadline += T
+            if end >= deadline:  # overran the next deadline: skip to the next one in the future
+                skipped = (end - deadline) // T + 1
+                deadline += skipped * T
+                self._missed(skipped)
+            elif late < T:
+                tm.consecutive_misses = 0
+            if not keep:
+                self._running = False
+
+    def _missed(self, n: int) -> None:
+        self.timing.consecutive_misses += n
+        self.timing.missed += n
+        self.stats.add_missed(n)

@@ -1,0 +1,181 @@
+"""The safety supervisor: THE fault codes, and the checks that raise them.
+
+Every check that fails yields a :class:`FaultRecord` (code + reason naming the value and the
+limit); the controller latches FAULT with it. What each fault does to the output:
+
+  Category 0 (0 V and firmware DISABLE in the same cycle): the data or the actuators can no longer
+    be trusted -- ENCODER_STALE, ENCODER_IMPLAUSIBLE, ENCODER_FAULT, FIRMWARE_FAULT, FIRMWARE_STATE,
+    BUS_ERROR, TRANSPORT, LOOP_OVERRUN, LAW_FAULT.
+  Category 1 (controlled stop: the joint servo holds the pose reached for
+    ``safety.controlled_stop_time``, then 0 V and DISABLE): sensors and actuators are fine but the
+    motion is not -- JOINT_LIMIT, STROKE_LIMIT, PATH_DEVIATION, APPROACH_TIMEOUT, SINGULARITY.
+
+The path-deviation check is LinuxCNC's following error on the transversal error: the distance of
+the wrist to the path must stay below ``deviation_limit + deviation_per_speed * |speed ref|``. It is
+generous during the initial approach from off the path: it arms only once the error first falls
+below the bound, and ``approach_timeout`` bounds how long that may take.
+
+Output saturation is not a fault; the controller counts it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from cpmctl.config.runtime import SafetyConfig
+from cpmctl.model.layout import ACT_DMAX, ACT_DMIN, act_index
+
+JOINT_NAMES = ("waist", "shoulder", "elbow", "wrist")
+ACTUATOR_NAMES = ("shoulder", "elbow", "wrist")
+
+
+class FaultCode(IntEnum):
+    ENCODER_STALE = 1  # no fresh encoder cycle for safety.stale_cycles cycles
+    ENCODER_IMPLAUSIBLE = 2  # outside the stroke, rate too high, not finite
+    ENCODER_FAULT = 3  # the firmware flags an encoder reading invalid
+    JOINT_LIMIT = 4  # q outside the soft joint limits
+    STROKE_LIMIT = 5  # an extension inside the stroke-end margin
+    PATH_DEVIATION = 6  # following error: transversal error beyond the bound
+    APPROACH_TIMEOUT = 7  # never came within the bound of the path
+    SINGULARITY = 8  # beta (or J for PID) ill-conditioned, circle axis, lost actuator authority
+    FIRMWARE_FAULT = 9  # the firmware latched fault bits
+    FIRMWARE_STATE = 10  # the firmware is not ENABLED when it must be
+    BUS_ERROR = 11  # CAN error frames, error-passive, bus-off, full transmit queue
+    TRANSPORT = 12  # the link failed (I/O error, device gone)
+    LOOP_OVERRUN = 13  # too many consecutive missed cycles
+    LAW_FAULT = 14  # the law produced no usable output (non-finite, IK failed, unknown path)
+
+
+CONTROLLED_STOP = frozenset({FaultCode.JOINT_LIMIT, FaultCode.STROKE_LIMIT, FaultCode.PATH_DEVIATION,
+                             FaultCode.APPROACH_TIMEOUT, FaultCode.SINGULARITY})
+
+
+@dataclass(frozen=True, slots=True)
+class FaultRecord:
+    code: FaultCode
+    reason: str
+    time: float  # s, controller clock
+
+    @property
+    def controlled_stop(self) -> bool:
+        return self.code in CONTROLLED_STOP
+
+    def as_dict(self) -> dict:
+        return {"code": self.code.name, "number": int(self.code), "reason": self.reason,
+                "time": round(self.time, 6), "stop": "controlled" if self.controlled_stop else "immediate"}
+
+
+class Supervisor:
+    """Stateful checks; each returns None or a FaultRecord."""
+
+    def __init__(self, cfg: SafetyConfig, P: np.ndarray, joint_limits: np.ndarray, period: float):
+        self.cfg = cfg
+        self.period = period
+        tol = cfg.joint_limit_tolerance
+        self.q_lo = np.asarray(joint_limits, dtype=float)[:, 0] - tol
+        self.q_hi = np.asarray(joint_limits, dtype=float)[:, 1] + tol
+        m = cfg.stroke_margin
+        self.d_lo = np.array([P[act_index(k, ACT_DMIN)] + m for k in range(3)])
+        self.d_hi = np.array([P[act_index(k, ACT_DMAX)] - m for k in range(3)])
+        self.stale = 0  # consecutive cycles without a fresh encoder sample
+        self.bus_errors = 0
+        self.armed = False  # path-deviation check armed
+        self.path_since = 0.0  # s, when the path run started
+        self.max_stale = 0
+
+    # --- encoder freshness --------------------------------------------------------------------
+    def sample(self, fresh: bool, now: float) -> FaultRecord | None:
+        """Count cycles without a fresh encoder sample; FAULT at safety.stale_cycles."""
+        if fresh:
+            self.stale = 0
+            return None
+        self.stale += 1
+        if self.stale > self.max_stale:
+            self.max_stale = self.stale
+        if self.stale >= self.cfg.stale_cycles:
+            return FaultRecord(FaultCode.ENCODER_STALE,
+                               f"no fresh encoder data for {self.stale} cycles (limit {self.cfg.stale_cycles})", now)
+        return None
+
+    # --- soft limits ----------------------------------------------------------------------------
+    def limits(self, q: np.ndarray, d: np.ndarray, now: float) -> FaultRecord | None:
+        """q (4,) against the soft joint limits, d (3,) against the stroke less the margin."""
+        for i in range(4):
+            if not self.q_lo[i] <= q[i] <= self.q_hi[i]:
+                return FaultRecord(
+                    FaultCode.JOINT_LIMIT,
+                    f"{JOINT_NAMES[i]} joint q{i + 1} = {q[i]:.4f} rad is outside the soft limits "
+                    f"[{self.q_lo[i]:.4f}, {self.q_hi[i]:.4f}] rad", now)
+        for k in range(3):
+            if not self.d_lo[k] <= d[k] <= self.d_hi[k]:
+                return FaultRecord(
+                    FaultCode.STROKE_LIMIT,
+                    f"{ACTUATOR_NAMES[k]} actuator extension {d[k] * 1e3:.3f} mm is outside the soft stroke "
+                    f"[{self.d_lo[k] * 1e3:.3f}, {self.d_hi[k] * 1e3:.3f}] mm", now)
+        return None
+
+    # --- path deviation (following error) -----------------------------------------------------
+    def start_path(self, now: float) -> None:
+        """A new path run: disarm the deviation check until the error first falls below the bound."""
+        self.armed = False
+        self.path_since = now
+
+    def deviation_bound(self, speed_ref: float) -> float:
+        return self.cfg.deviation_limit + self.cfg.deviation_per_speed * abs(speed_ref)
+
+    def deviation(self, distance: float, speed_ref: float, now: float) -> FaultRecord | None:
+        bound = self.deviation_bound(speed_ref)
+        if not math.isfinite(distance):
+            return FaultRecord(FaultCode.LAW_FAULT, "transversal error is not finite", now)
+        if not self.armed:
+            if distance < bound:
+                self.armed = True
+                return None
+            t = now - self.path_since
+            if self.cfg.approach_timeout > 0.0 and t > self.cfg.approach_timeout:
+                return FaultRecord(
+                    FaultCode.APPROACH_TIMEOUT,
+                    f"transversal error still {distance * 1e3:.1f} mm after {t:.1f} s "
+                    f"(must fall below {bound * 1e3:.1f} mm within {self.cfg.approach_timeout:g} s)", now)
+            return None
+        if distance > bound:
+            return FaultRecord(
+                FaultCode.PATH_DEVIATION,
+                f"transversal error {distance * 1e3:.2f} mm exceeds the bound {bound * 1e3:.2f} mm "
+                f"({self.cfg.deviation_limit * 1e3:g} mm + {self.cfg.deviation_per_speed:g} s x "
+                f"{abs(speed_ref) * 1e3:.0f} mm/s)", now)
+        return None
+
+    # --- singularity ----------------------------------------------------------------------------
+    def margin(self, margin: float, what: str, now: float) -> FaultRecord | None:
+        """The law's singularity margin (rcond_1 of beta, or of J for the PID baseline)."""
+        if not margin >= self.cfg.singularity_margin_floor:
+            return FaultRecord(
+                FaultCode.SINGULARITY,
+                f"singularity margin rcond_1({what}) = {margin:.3g} is below the floor "
+                f"{self.cfg.singularity_margin_floor:g}", now)
+        return None
+
+    # --- bus errors -------------------------------------------------------------------------------
+    def bus_error(self, detail: str, now: float) -> FaultRecord | None:
+        self.bus_errors += 1
+        if self.bus_errors >= self.cfg.max_bus_errors:
+            return FaultRecord(FaultCode.BUS_ERROR, f"CAN bus error ({self.bus_errors}): {detail}", now)
+        return None
+
+    # --- loop overruns ----------------------------------------------------------------------------
+    @staticmethod
+    def overrun(consecutive: int, limit: int, now: float) -> FaultRecord | None:
+        if consecutive >= limit:
+            return FaultRecord(FaultCode.LOOP_OVERRUN,
+                               f"{consecutive} consecutive control cycles missed (limit {limit})", now)
+        return None
+
+    def reset(self) -> None:
+        self.stale = 0
+        self.bus_errors = 0
+        self.armed = False
