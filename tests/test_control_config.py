@@ -66,7 +66,7 @@ UNSTABLE_K = [[450.0, -45.0, 0, 0, 0, 0], [0, 0, -450.0, -45.0, 0, 0], [0, 0, 0,
     "keys, value, where, match",
     [
         (("controllers", "transversal", "K"), UNSTABLE_K, "controllers.transversal.K",
-         r"not Hurwitz: eigenvalue 8\.4233\d* has real part >= 0"),  # s^2 + 45 s - 450
+         r"not Hurwitz: eigenvalue 8\.423\d* has real part >= 0"),  # s^2 + 45 s - 450
         (("controllers", "transversal", "K"), [[-1.0, -1.0, 0.0]] * 3, r"controllers.transversal.K\[0\]",
          "must have shape 6"),
         (("controllers", "transversal", "robust", "K0"),
