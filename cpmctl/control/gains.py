@@ -43,8 +43,9 @@ def check_hurwitz(K, what: str = "K") -> np.ndarray:
     bad = poles[poles.real >= 0.0]
     if bad.size:
         p = bad[np.argmax(bad.real)]
+        term = what if what.isidentifier() else f"({what})"
         raise GainError(
-            f"{what}: A_perp + B_perp {what} is not Hurwitz: eigenvalue {_fmt_pole(p)} has real part "
+            f"{what}: A_perp + B_perp {term} is not Hurwitz: eigenvalue {_fmt_pole(p)} has real part "
             f">= 0 (all poles: {', '.join(_fmt_pole(x) for x in poles)})"
         )
     return poles
