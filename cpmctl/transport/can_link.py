@@ -1,0 +1,110 @@
+"""CanLink: the protocol over any python-can interface (socketcan, slcan, virtual, pcan, ...).
+
+This is the only module that touches ``can.Message``. Bus problems are never swallowed: an
+error frame, error-passive, bus-off, a full transmit queue (ENOBUFS) or a failed read/write is
+counted and raised as :class:`LinkBusError`; the link stays open. Frames that are not ours
+(extended ids, remote frames, CAN FD) are skipped and counted as ``rx_foreign``; input the
+interface cannot parse, or a frame whose DLC disagrees with its data (a damaged slcan line),
+is dropped and counted as ``rx_malformed``.
+"""
+
+from __future__ import annotations
+
+import errno
+import time
+
+import can
+
+from firmware_protocol import Frame
+
+from .base import Link
+from .can_errors import classify_error_frame
+from .errors import LinkOpenError
+
+
+class CanLink(Link):
+    """``can.Bus(interface=interface, channel=channel, bitrate=bitrate, **bus_kwargs)``.
+
+    ``send_timeout``: how long ``send`` may wait for room in the transmit queue. For slcan it
+    becomes pyserial's write timeout, which pyserial also applies to a write that completed
+    after a thread switch, so keep it well above ``sys.getswitchinterval()`` (5 ms).
+    Interface-specific options go in ``bus_kwargs`` (for slcan e.g. ``sleep_after_open=0``,
+    ``tty_baudrate``; for socketcan e.g. ``fd=False``).
+    """
+
+    def __init__(self, interface: str, channel: str, bitrate: int | None = None, *,
+                 send_timeout: float = 0.05, **bus_kwargs):
+        super().__init__(f"can:{interface}:{channel}")
+        self.interface = interface
+        self.channel = channel
+        self.bitrate = bitrate
+        self.send_timeout = send_timeout
+        self._bus_kwargs = bus_kwargs
+        self._bus: can.BusABC | None = None
+
+    def _open_impl(self) -> None:
+        kwargs = dict(self._bus_kwargs)
+        if self.bitrate is not None:
+            kwargs["bitrate"] = self.bitrate
+        try:
+            self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+        except Exception as err:  # backends raise CanError, OSError, ValueError, ImportError...
+            raise LinkOpenError(self.name, f"{type(err).__name__}: {err}") from err
+
+    def _close_impl(self) -> None:
+        bus, self._bus = self._bus, None
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except Exception:  # a dead device may fail to close; the link is closed anyway
+                pass
+
+    def _send_impl(self, frame: Frame) -> None:
+        msg = can.Message(arbitration_id=frame.can_id, data=frame.data, is_extended_id=False,
+                          check=False)
+        try:
+            self._bus.send(msg, timeout=self.send_timeout)
+        except can.CanError as err:
+            code = getattr(err, "error_code", None)
+            if code == errno.ENOBUFS or "buffer full" in str(err).lower():
+                raise self._bus_error("tx_buffer_full", f"transmit queue full: {err}") from err
+            raise self._bus_error("tx_error", f"send failed: {err}") from err
+        except OSError as err:
+            kind = "tx_buffer_full" if err.errno == errno.ENOBUFS else "tx_error"
+            raise self._bus_error(kind, f"send failed: {err}") from err
+
+    def _recv_impl(self, timeout: float | None) -> Frame | None:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        remaining = timeout
+        while True:
+            try:
+                msg = self._bus.recv(remaining)
+            except (can.CanError, OSError) as err:
+                raise self._bus_error("rx_error", f"receive failed: {err}") from err
+            except (ValueError, IndexError):
+                # The interface could not parse what its device sent (e.g. a damaged slcan
+                # line): line noise, not a bus event. Counted and dropped, like serial noise.
+                self._count("rx_malformed")
+            else:
+                if msg is None:
+                    return None
+                frame = self._accept(msg)
+                if frame is not None:
+                    return frame
+            if deadline is not None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    return None
+
+    def _accept(self, msg: can.Message) -> Frame | None:
+        """The frame in ``msg``, or None (counted) if it is not ours; raises for bus events."""
+        if msg.is_error_frame:
+            kind, detail = classify_error_frame(msg.arbitration_id, bytes(msg.data))
+            raise self._bus_error(kind, detail)
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_fd or msg.dlc > 8:
+            self._count("rx_foreign")
+            return None
+        if msg.dlc != len(msg.data):
+            self._count("rx_malformed")  # a truncated line: the DLC promises more bytes
+            return None
+        return Frame(msg.arbitration_id, bytes(msg.data))

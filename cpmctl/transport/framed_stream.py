@@ -1,0 +1,64 @@
+"""Frames over a byte stream (UART, pty): COBS + CRC framing from ``firmware_protocol.framing``.
+
+Subclasses provide the bytes: ``_read_bytes(timeout) -> bytes`` and ``_write_bytes(data)``.
+Damaged input is dropped, counted by kind (``cobs_error``, ``crc_error``, ``short_frame``,
+``bad_header``, ``oversize``, ``bytes_dropped``) and reception goes on with the next frame;
+the counters are part of :attr:`Link.counters`.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import abstractmethod
+from collections import deque
+
+from firmware_protocol import Frame, StreamDecoder, encode_serial_frame
+
+from .base import Link
+
+
+class FramedStreamLink(Link):
+    """A :class:`Link` that carries frames in a byte stream."""
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self._decoder = StreamDecoder()
+        self._ready: deque[Frame] = deque()
+
+    @property
+    def counters(self) -> dict[str, int]:
+        out = dict(self._counters)
+        for key, value in self._decoder.counters.items():
+            if key != "frames":
+                out[key] = value
+        return out
+
+    def _reset_stream(self) -> None:
+        self._decoder = StreamDecoder()
+        self._ready.clear()
+
+    def _send_impl(self, frame: Frame) -> None:
+        self._write_bytes(encode_serial_frame(frame))
+
+    def _recv_impl(self, timeout: float | None) -> Frame | None:
+        if self._ready:
+            return self._ready.popleft()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            data = self._read_bytes(remaining)
+            if data:
+                frames = self._decoder.feed(data)
+                if frames:
+                    self._ready.extend(frames)
+                    return self._ready.popleft()
+                continue
+            if remaining is not None and remaining <= 0.0:
+                return None
+
+    @abstractmethod
+    def _read_bytes(self, timeout: float | None) -> bytes:
+        """Bytes that arrived within ``timeout`` seconds (b"" if none)."""
+
+    @abstractmethod
+    def _write_bytes(self, data: bytes) -> None: ...

@@ -1,0 +1,55 @@
+"""PtyLink: the device end of a serial link on a new pseudo-terminal.
+
+The emulator (or a test) opens a ``PtyLink``; the controller opens
+``SerialLink(link.slave_path)``. Same framing as a real UART.
+"""
+
+from __future__ import annotations
+
+from .errors import LinkClosedError, LinkOpenError
+from .framed_stream import FramedStreamLink
+from .pty_end import PtyEnd
+
+
+class PtyLink(FramedStreamLink):
+    """Frames over the master side of a pty. ``slave_path`` is valid once open."""
+
+    def __init__(self) -> None:
+        super().__init__("pty:(not open)")
+        self._pty: PtyEnd | None = None
+        self.slave_path: str | None = None
+
+    def _open_impl(self) -> None:
+        try:
+            self._pty = PtyEnd()
+        except OSError as err:
+            raise LinkOpenError("pty", f"openpty failed: {err}") from err
+        self.slave_path = self._pty.slave_path
+        self.name = f"pty:{self.slave_path}"
+        self._reset_stream()
+
+    def _close_impl(self) -> None:
+        pty, self._pty = self._pty, None
+        if pty is not None:
+            pty.close()
+
+    def inject_raw(self, data: bytes) -> None:
+        """Write ``data`` to the peer as it is, bypassing the protocol: fault injection for
+        SIL tests (line noise, truncated or corrupted frames)."""
+        if not self.is_open:
+            raise LinkClosedError(self.name, "inject bytes")
+        self._pty.write(bytes(data))
+
+    def _read_bytes(self, timeout: float | None) -> bytes:
+        try:
+            return self._pty.read(timeout)
+        except OSError as err:
+            raise self._bus_error("rx_error", f"read failed: {err}") from err
+
+    def _write_bytes(self, data: bytes) -> None:
+        try:
+            ok = self._pty.write(data)
+        except OSError as err:
+            raise self._bus_error("tx_error", f"write failed: {err}") from err
+        if not ok:
+            raise self._bus_error("tx_buffer_full", "the peer is not reading; frame dropped")

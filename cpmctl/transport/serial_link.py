@@ -1,0 +1,84 @@
+"""SerialLink: the protocol over a UART (or anything ``serial.serial_for_url`` opens: a device
+path such as /dev/ttyUSB0, a pty path, ``loop://``, ``socket://host:port``, ``spy://...``).
+"""
+
+from __future__ import annotations
+
+import select
+import time
+
+import serial
+
+from .errors import LinkOpenError
+from .framed_stream import FramedStreamLink
+
+_POLL = 0.0002  # s, for URL handlers without a file descriptor (loop://)
+
+
+class SerialLink(FramedStreamLink):
+    """COBS + CRC framed frames over a pyserial port.
+
+    ``url``: device path or pyserial URL. ``baudrate``: line rate (ignored by ptys and
+    ``loop://``). ``write_timeout``: how long a write may wait for the driver before it counts
+    as ``tx_buffer_full``. Other keyword arguments go to ``serial.serial_for_url``.
+    """
+
+    def __init__(self, url: str, baudrate: int = 2_000_000, *, write_timeout: float = 0.05,
+                 **serial_kwargs):
+        super().__init__(f"serial:{url}")
+        self.url = url
+        self.baudrate = baudrate
+        self.write_timeout = write_timeout
+        self._serial_kwargs = serial_kwargs
+        self._port = None
+        self._fd: int | None = None
+
+    def _open_impl(self) -> None:
+        try:
+            port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=0,
+                                         write_timeout=self.write_timeout, **self._serial_kwargs)
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise LinkOpenError(self.name, str(err)) from err
+        try:
+            fd = port.fileno()
+        except Exception:  # loop:// and other URL handlers have no descriptor
+            fd = None
+        self._port, self._fd = port, fd
+        self._reset_stream()
+
+    def _close_impl(self) -> None:
+        port, self._port = self._port, None
+        if port is not None:
+            try:
+                port.close()
+            except (serial.SerialException, OSError):
+                pass
+
+    def _read_bytes(self, timeout: float | None) -> bytes:
+        port = self._port
+        try:
+            n = port.in_waiting
+            if n:
+                return port.read(n)
+            if self._fd is not None:
+                ready, _, _ = select.select([self._fd], [], [], timeout)
+                return port.read(max(1, port.in_waiting)) if ready else b""
+            deadline = None if timeout is None else time.monotonic() + timeout
+            while True:
+                n = port.in_waiting
+                if n:
+                    return port.read(n)
+                if deadline is not None and time.monotonic() >= deadline:
+                    return b""
+                time.sleep(_POLL)
+        except (serial.SerialException, OSError) as err:
+            raise self._bus_error("rx_error", f"read failed: {err}") from err
+
+    def _write_bytes(self, data: bytes) -> None:
+        try:
+            self._port.write(data)
+        except serial.SerialTimeoutException as err:
+            raise self._bus_error("tx_buffer_full", f"write timed out after "
+                                                    f"{self.write_timeout:g} s") from err
+        except (serial.SerialException, OSError) as err:
+            raise self._bus_error("tx_error", f"write failed: {err}") from err
