@@ -1,0 +1,216 @@
+"""Opt-in real-time set-up for the loop thread: SCHED_FIFO, CPU affinity, mlockall.
+
+Nothing here runs unless asked for (config ``loop.realtime``): a spinning SCHED_FIFO thread can
+starve a small development machine, and the tests never enable it. Each request that the
+kernel refuses becomes a clear warning (returned in the report and logged), not an error: the
+daemon still runs, only with worse timing.
+
+* SCHED_FIFO and affinity apply to the CALLING THREAD (Linux schedules threads): call
+  :func:`apply` from the loop thread itself, after start-up (JIT compilation, telemetry writer)
+  so that no helper thread or process inherits them.
+* mlockall(MCL_CURRENT | MCL_FUTURE) applies to the whole process; with MCL_FUTURE every later
+  allocation is locked too, so LimitMEMLOCK must be large (the unit sets infinity).
+
+Unprivileged processes need RLIMIT_RTPRIO >= priority (systemd: LimitRTPRIO=) for SCHED_FIFO,
+and RLIMIT_MEMLOCK (LimitMEMLOCK=) for mlockall; root or CAP_SYS_NICE / CAP_IPC_LOCK bypass them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import errno
+import logging
+import os
+import platform
+import resource
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from cpmctl.errors import ConfigError
+
+log = logging.getLogger("cpmctl.rtsched")
+
+FIFO_PRIORITY_MIN, FIFO_PRIORITY_MAX = 1, 99
+
+# mlockall flags from <sys/mman.h>: 1, 2 on x86, arm, riscv; other values on powerpc, sparc, alpha.
+_MCL = {"ppc": (0x2000, 0x4000), "sparc": (0x2000, 0x4000), "alpha": (0x2000, 0x4000)}
+
+
+def _mcl_flags() -> int:
+    machine = platform.machine().lower()
+    for prefix, (cur, fut) in _MCL.items():
+        if machine.startswith(prefix):
+            return cur | fut
+    return 1 | 2  # MCL_CURRENT | MCL_FUTURE
+
+
+@dataclass
+class RealtimeReport:
+    """What :func:`apply` did: ``applied`` settings and ``warnings`` for those refused."""
+
+    applied: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.warnings
+
+    def as_dict(self) -> dict:
+        return {"applied": list(self.applied), "warnings": list(self.warnings)}
+
+
+class _Syscalls:
+    """The kernel calls, behind one seam so tests can stand in for a refusing kernel."""
+
+    def set_fifo(self, priority: int) -> None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+    def set_affinity(self, cpus: set[int]) -> None:
+        os.sched_setaffinity(0, cpus)
+
+    def allowed_cpus(self) -> set[int]:
+        return set(os.sched_getaffinity(0))
+
+    def mlockall(self) -> None:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        if libc.mlockall(ctypes.c_int(_mcl_flags())) != 0:
+            err = ctypes.get_errno()
+            raise OSError(err, os.strerror(err))
+
+    def rlimit(self, which: int) -> tuple[int, int]:
+        return resource.getrlimit(which)
+
+
+def parse_cpus(cpus: str | Iterable[int] | None, *, source: str = "realtime", key: str = "cpus") -> set[int]:
+    """'' / None / [] -> empty (leave affinity alone); '1', '2,3', '0-3', or ints -> a set of CPUs."""
+    if cpus is None:
+        return set()
+    if isinstance(cpus, str):
+        out: set[int] = set()
+        for part in (p.strip() for p in cpus.split(",")):
+            if not part:
+                continue
+            lo, sep, hi = part.partition("-")
+            if not lo.isdigit() or (sep and not hi.isdigit()):
+                raise ConfigError(source, key, f"must be CPU numbers like '1', '2,3' or '0-3', got {cpus!r}")
+            first, last = int(lo), int(hi) if sep else int(lo)
+            if last < first:
+                raise ConfigError(source, key, f"range {part!r} is empty")
+            out.update(range(first, last + 1))
+        return out
+    out = set()
+    for c in cpus:
+        if isinstance(c, bool) or not isinstance(c, int) or c < 0:
+            raise ConfigError(source, key, f"CPU numbers must be integers >= 0, got {c!r}")
+        out.add(c)
+    return out
+
+
+def apply(
+    sched_fifo: bool = False,
+    priority: int = 80,
+    cpus: str | Iterable[int] | None = None,
+    mlockall: bool = False,
+    *,
+    source: str = "realtime",
+    _sys: _Syscalls | None = None,
+) -> RealtimeReport:
+    """Apply the requested real-time settings to the calling thread (and mlockall to the process).
+
+    Arguments mirror config ``loop.realtime``: ``sched_fifo`` with ``priority`` (1..99), ``cpus``
+    (see :func:`parse_cpus`; empty = unchanged), ``mlockall``. Invalid arguments raise
+    :class:`~cpmctl.errors.ConfigError` naming ``source`` and the key; refusals by the kernel
+    become warnings in the returned report (also logged). Nothing requested -> nothing done.
+    """
+    key = "loop.realtime"
+    if not isinstance(sched_fifo, bool) or not isinstance(mlockall, bool):
+        raise ConfigError(source, key, "sched_fifo and mlockall must be true or false")
+    if sched_fifo and (
+        isinstance(priority, bool)
+        or not isinstance(priority, int)
+        or not FIFO_PRIORITY_MIN <= priority <= FIFO_PRIORITY_MAX
+    ):
+        raise ConfigError(
+            source,
+            f"{key}.priority",
+            f"must be an integer in [{FIFO_PRIORITY_MIN}, {FIFO_PRIORITY_MAX}], got {priority!r}",
+        )
+    cpu_set = parse_cpus(cpus, source=source, key=f"{key}.cpus")
+    sysc = _sys or _Syscalls()
+    report = RealtimeReport()
+
+    if cpu_set:
+        try:
+            allowed = sysc.allowed_cpus()
+            if not cpu_set <= allowed:
+                missing = sorted(cpu_set - allowed)
+                raise OSError(errno.EINVAL, f"CPU {missing} not available (this process may use {sorted(allowed)})")
+            sysc.set_affinity(cpu_set)
+            report.applied.append(f"affinity {sorted(cpu_set)}")
+        except OSError as err:
+            report.warnings.append(f"CPU affinity {sorted(cpu_set)} not applied: {err.strerror or err}")
+
+    if sched_fifo:
+        try:
+            sysc.set_fifo(priority)
+            report.applied.append(f"SCHED_FIFO priority {priority}")
+        except OSError as err:
+            hint = ""
+            if err.errno == errno.EPERM:
+                soft, _ = sysc.rlimit(resource.RLIMIT_RTPRIO)
+                hint = (
+                    f" (RLIMIT_RTPRIO is {_lim(soft)}: set LimitRTPRIO={priority} or more in the unit,"
+                    " or grant CAP_SYS_NICE)"
+                )
+            report.warnings.append(
+                f"SCHED_FIFO priority {priority} not permitted: {err.strerror or err}{hint};"
+                " running with normal scheduling, expect larger period errors"
+            )
+
+    if mlockall:
+        try:
+            sysc.mlockall()
+            report.applied.append("mlockall(MCL_CURRENT|MCL_FUTURE)")
+        except OSError as err:
+            hint = ""
+            if err.errno in (errno.EPERM, errno.ENOMEM):
+                soft, _ = sysc.rlimit(resource.RLIMIT_MEMLOCK)
+                hint = (
+                    f" (RLIMIT_MEMLOCK is {_lim(soft)}: set LimitMEMLOCK=infinity in the unit, or grant CAP_IPC_LOCK)"
+                )
+            report.warnings.append(f"mlockall not permitted: {err.strerror or err}{hint}; pages may be swapped out")
+
+    for text in report.applied:
+        log.info("real-time: %s", text)
+    for text in report.warnings:
+        log.warning("real-time: %s", text)
+    return report
+
+
+def _lim(v: int) -> str:
+    return "unlimited" if v == resource.RLIM_INFINITY else str(v)
+
+
+def current() -> dict:
+    """The calling thread's scheduling as status facts: policy, priority, affinity, RT limits."""
+    policy = os.sched_getscheduler(0)
+    names = {os.SCHED_OTHER: "other", os.SCHED_FIFO: "fifo", os.SCHED_RR: "rr"}
+    for extra in ("SCHED_BATCH", "SCHED_IDLE"):
+        if hasattr(os, extra):
+            names[getattr(os, extra)] = extra[6:].lower()
+    return {
+        "policy": names.get(policy, str(policy)),
+        "priority": os.sched_getparam(0).sched_priority,
+        "cpus": sorted(os.sched_getaffinity(0)),
+        "rlimit_rtprio": _lim(resource.getrlimit(resource.RLIMIT_RTPRIO)[0]),
+        "rlimit_memlock": _lim(resource.getrlimit(resource.RLIMIT_MEMLOCK)[0]),
+    }
+
+
+def reset_to_normal() -> None:
+    """Back to SCHED_OTHER on the calling thread (always permitted), e.g. in a child process."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError as err:  # not expected; never fatal
+        log.debug("could not reset scheduling: %s", err)

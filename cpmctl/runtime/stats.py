@@ -1,0 +1,212 @@
+"""Loop statistics: period error and execution time, accumulated without allocation.
+
+:class:`LatencyStats` keeps a fixed histogram (preallocated at construction) plus exact count,
+sum, min and max. Adding a sample is a few integer operations and one increment of a NumPy
+counter; :meth:`LatencyStats.snapshot` does the NumPy work (cumulative sums), and is meant for
+the status thread, a few times per second.
+
+Bins, for the magnitude |x| in microseconds, mirrored for negative values:
+
+* ``0 <= |x| < 2000 us``: 1 us wide (``[k, k + 1)``);
+* ``2000 us <= |x| < 2000 * 2**13 us`` (16.4 s): 16 log-spaced bins per octave (4.4 % wide);
+* beyond: one overflow bin.
+
+Precision of the percentiles: ``percentile(p)`` is the p-quantile of the samples as the order
+statistic of rank ``ceil(p * n)`` (NumPy's ``method="inverted_cdf"``), reported as the UPPER
+edge of the bin that holds it, clamped to the exact max. So the reported value is never below
+the true one, and above it by less than 1 us below 2 ms, by less than 4.4 % up to 16 s, and
+exactly the max in the overflow bin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+LINEAR_LIMIT_US = 2000  # 1 us bins below this
+LOG_BINS_PER_OCTAVE = 16
+LOG_OCTAVES = 13
+_N_LOG = LOG_BINS_PER_OCTAVE * LOG_OCTAVES
+BINS_PER_SIGN = LINEAR_LIMIT_US + _N_LOG + 1  # + overflow
+N_BINS = 2 * BINS_PER_SIGN
+_LOG_SCALE = LOG_BINS_PER_OCTAVE / math.log(2.0)
+
+# Coarse bins for display (status): counts of x < 0, then [e_k, e_k+1) us, then >= the last edge.
+# Every edge is a fine-bin edge, so the coarse counts are exact.
+DISPLAY_EDGES_US = (0, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 4000, 8000, 16000)
+
+
+def _magnitude_bin(a_us: float) -> int:
+    """Fine bin of a magnitude |x| >= 0 [us] within one sign."""
+    if a_us < LINEAR_LIMIT_US:
+        return int(a_us)
+    # + 1e-9: a value exactly on a log edge (2000 * 2**j) lands in the bin above it despite rounding
+    k = int(math.log(a_us / LINEAR_LIMIT_US) * _LOG_SCALE + 1e-9)
+    return LINEAR_LIMIT_US + k if k < _N_LOG else BINS_PER_SIGN - 1
+
+
+def bin_index(x_us: float) -> int:
+    """Index into the histogram of a value x [us]; monotone non-decreasing in x."""
+    if x_us >= 0.0:
+        return BINS_PER_SIGN + _magnitude_bin(x_us)
+    return BINS_PER_SIGN - 1 - _magnitude_bin(-x_us)
+
+
+def _magnitude_edges() -> np.ndarray:
+    """Lower edges of the magnitude bins [us], plus the overflow bin's lower edge."""
+    lin = np.arange(LINEAR_LIMIT_US, dtype=np.float64)
+    logs = LINEAR_LIMIT_US * 2.0 ** (np.arange(_N_LOG + 1) / LOG_BINS_PER_OCTAVE)
+    return np.concatenate([lin, logs])  # BINS_PER_SIGN lower edges, the last one = overflow's
+
+
+_MAG_LO = _magnitude_edges()
+_MAG_HI = np.append(_MAG_LO[1:], np.inf)
+# Upper edge (towards +inf) of every fine bin over the signed axis.
+UPPER_EDGES_US = np.concatenate([-_MAG_LO[::-1], _MAG_HI])
+
+
+class LatencyStats:
+    """Accumulator of one timing quantity (e.g. period error) in seconds or nanoseconds.
+
+    Not locked: one thread adds, others may snapshot (a snapshot is consistent with itself,
+    its count is taken from the copied histogram).
+    """
+
+    __slots__ = ("name", "_counts", "count", "sum_us", "min_us", "max_us")
+
+    def __init__(self, name: str = ""):
+        self.name = name
+        self._counts = np.zeros(N_BINS, dtype=np.int64)
+        self.reset()
+
+    def reset(self) -> None:
+        self._counts[:] = 0
+        self.count = 0
+        self.sum_us = 0.0
+        self.min_us = math.inf
+        self.max_us = -math.inf
+
+    def add_us(self, x_us: float) -> None:
+        """Add one sample [us]. Non-finite samples are ignored."""
+        if not math.isfinite(x_us):
+            return
+        self._counts[bin_index(x_us)] += 1
+        self.count += 1
+        self.sum_us += x_us
+        if x_us > self.max_us:
+            self.max_us = x_us
+        if x_us < self.min_us:
+            self.min_us = x_us
+
+    def add(self, seconds: float) -> None:
+        """Add one sample [s]."""
+        self.add_us(seconds * 1e6)
+
+    def add_ns(self, ns: int) -> None:
+        """Add one sample [ns] (from ``time.monotonic_ns()`` differences)."""
+        self.add_us(ns * 1e-3)
+
+    def histogram(self) -> np.ndarray:
+        """A copy of the fine histogram (N_BINS counts; bin i covers up to UPPER_EDGES_US[i])."""
+        return self._counts.copy()
+
+    def percentiles(self, ps: tuple[float, ...], counts: np.ndarray | None = None) -> list[float]:
+        """Percentiles [us] for fractions ``ps`` in (0, 1]; NaN when empty. See the module doc."""
+        counts = self._counts.copy() if counts is None else counts
+        n = int(counts.sum())
+        if n == 0:
+            return [math.nan for _ in ps]
+        cum = np.cumsum(counts)
+        out = []
+        for p in ps:
+            if not 0.0 < p <= 1.0:
+                raise ValueError(f"percentile fraction must be in (0, 1], got {p}")
+            rank = max(1, math.ceil(p * n - 1e-9))
+            i = int(np.searchsorted(cum, rank, side="left"))
+            out.append(float(min(UPPER_EDGES_US[i], self.max_us)))  # clamp: never above the exact max
+        return out
+
+    def display_histogram(self, counts: np.ndarray | None = None) -> dict:
+        """Coarse histogram: ``{"edges_us": [...], "counts": [...]}`` with len(counts) = len(edges) + 1."""
+        counts = self._counts.copy() if counts is None else counts
+        cut = [bin_index(float(e)) for e in DISPLAY_EDGES_US]
+        parts = np.split(counts, cut)
+        return {"edges_us": list(DISPLAY_EDGES_US), "counts": [int(p.sum()) for p in parts]}
+
+    def snapshot(self) -> dict:
+        """p50, p99, max, mean, min [us], count and the coarse histogram, as plain JSON types.
+
+        Statistics of an empty accumulator are None (JSON null), never NaN.
+        """
+        counts = self._counts.copy()
+        n = int(counts.sum())
+        p50, p99 = self.percentiles((0.5, 0.99), counts)
+        return {
+            "count": n,
+            "p50_us": _json_num(p50),
+            "p99_us": _json_num(p99),
+            "max_us": _json_num(self.max_us),
+            "min_us": _json_num(self.min_us),
+            "mean_us": _json_num(self.sum_us / self.count) if self.count else None,
+            "histogram": self.display_histogram(counts),
+        }
+
+
+def _json_num(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+class LoopStats:
+    """Statistics of the fixed-rate loop: period error, execution time, missed cycles.
+
+    The loop calls :meth:`add_cycle` once per executed cycle and :meth:`add_missed` for the
+    periods it skipped; the status thread calls :meth:`status`.
+    """
+
+    def __init__(self, rate_hz: float):
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        self.rate_hz = float(rate_hz)
+        self.period_error = LatencyStats("period_error")
+        self.exec_time = LatencyStats("exec_time")
+        self.cycles = 0
+        self.missed_cycles = 0
+        self.overruns = 0  # cycles whose execution ran past the next deadline
+
+    def add_cycle(self, period_error_ns: int, exec_ns: int) -> None:
+        """One executed cycle: wake-up minus deadline, and its execution time [ns]."""
+        self.cycles += 1
+        self.period_error.add_ns(period_error_ns)
+        self.exec_time.add_ns(exec_ns)
+
+    def add_missed(self, n: int) -> None:
+        """``n`` periods skipped by the overrun policy (one overrun event)."""
+        if n > 0:
+            self.missed_cycles += n
+            self.overruns += 1
+
+    def reset(self) -> None:
+        self.period_error.reset()
+        self.exec_time.reset()
+        self.cycles = self.missed_cycles = self.overruns = 0
+
+    def status(self) -> dict:
+        """The ``loop`` object of the daemon's status (interface contract keys first)."""
+        pe = self.period_error.snapshot()
+        ex = self.exec_time.snapshot()
+        return {
+            "rate_hz": self.rate_hz,
+            "period_error_us_p99": pe["p99_us"],
+            "exec_us_p99": ex["p99_us"],
+            "missed_cycles": self.missed_cycles,
+            "period_error_us_p50": pe["p50_us"],
+            "period_error_us_max": pe["max_us"],
+            "exec_us_p50": ex["p50_us"],
+            "exec_us_max": ex["max_us"],
+            "cycles": self.cycles,
+            "overruns": self.overruns,
+            "period_error": pe,
+            "exec": ex,
+        }
