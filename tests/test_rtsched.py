@@ -1,0 +1,107 @@
+"""Real-time set-up: the disabled path, refusals as warnings, argument validation. Never enables RT."""
+
+from __future__ import annotations
+
+import errno
+import os
+import resource
+
+import pytest
+
+from cpmctl.errors import ConfigError
+from cpmctl.runtime import rtsched
+
+
+class FakeKernel:
+    """Stands in for the kernel calls; records them and refuses the ones named in ``refuse``."""
+
+    def __init__(self, refuse=(), allowed=(0, 1), rtprio=0, memlock=65536):
+        self.refuse = set(refuse)
+        self.allowed = set(allowed)
+        self.calls = []
+        self.limits = {resource.RLIMIT_RTPRIO: (rtprio, rtprio), resource.RLIMIT_MEMLOCK: (memlock, memlock)}
+
+    def _maybe_refuse(self, what, code=errno.EPERM):
+        self.calls.append(what)
+        if what[0] in self.refuse:
+            raise OSError(code, os.strerror(code))
+
+    def set_fifo(self, priority):
+        self._maybe_refuse(("fifo", priority))
+
+    def set_affinity(self, cpus):
+        self._maybe_refuse(("affinity", tuple(sorted(cpus))))
+
+    def allowed_cpus(self):
+        return set(self.allowed)
+
+    def mlockall(self):
+        self._maybe_refuse(("mlockall",), errno.ENOMEM)
+
+    def rlimit(self, which):
+        return self.limits[which]
+
+
+def test_nothing_requested_does_nothing():
+    k = FakeKernel()
+    rep = rtsched.apply(_sys=k)
+    assert k.calls == [] and rep.applied == [] and rep.warnings == [] and rep.ok
+
+
+def test_granted_requests_are_reported_applied():
+    k = FakeKernel()
+    rep = rtsched.apply(sched_fifo=True, priority=70, cpus="1", mlockall=True, _sys=k)
+    assert k.calls == [("affinity", (1,)), ("fifo", 70), ("mlockall",)]
+    assert rep.ok and rep.applied == ["affinity [1]", "SCHED_FIFO priority 70", "mlockall(MCL_CURRENT|MCL_FUTURE)"]
+
+
+def test_refusals_become_clear_warnings_naming_the_unit_limits(caplog):
+    k = FakeKernel(refuse={"fifo", "mlockall"}, rtprio=0, memlock=8 << 20)
+    with caplog.at_level("WARNING", logger="cpmctl.rtsched"):
+        rep = rtsched.apply(sched_fifo=True, priority=80, mlockall=True, _sys=k)
+    assert not rep.ok and rep.applied == []
+    fifo, mlock = rep.warnings
+    assert "SCHED_FIFO priority 80 not permitted" in fifo and "LimitRTPRIO=80" in fifo and "RLIMIT_RTPRIO is 0" in fifo
+    assert "mlockall not permitted" in mlock and "LimitMEMLOCK=infinity" in mlock and str(8 << 20) in mlock
+    assert [r.getMessage() for r in caplog.records] == [f"real-time: {w}" for w in rep.warnings]
+
+
+def test_affinity_to_a_cpu_we_may_not_use_is_a_warning():
+    k = FakeKernel(allowed={0, 1})
+    rep = rtsched.apply(cpus=[1, 5], _sys=k)
+    assert k.calls == []  # never asked the kernel for an impossible set
+    assert len(rep.warnings) == 1 and "CPU [5] not available" in rep.warnings[0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key", "text"),
+    [
+        ({"sched_fifo": True, "priority": 0}, "loop.realtime.priority", "[1, 99]"),
+        ({"sched_fifo": True, "priority": 100}, "loop.realtime.priority", "got 100"),
+        ({"sched_fifo": True, "priority": 50.5}, "loop.realtime.priority", "got 50.5"),
+        ({"sched_fifo": True, "priority": True}, "loop.realtime.priority", "got True"),
+        ({"cpus": "1,x"}, "loop.realtime.cpus", "got '1,x'"),
+        ({"cpus": "3-1"}, "loop.realtime.cpus", "empty"),
+        ({"cpus": [-1]}, "loop.realtime.cpus", "got -1"),
+        ({"sched_fifo": "yes"}, "loop.realtime", "true or false"),
+    ],
+)
+def test_invalid_arguments_name_the_key(kwargs, key, text):
+    k = FakeKernel()
+    with pytest.raises(ConfigError) as ei:
+        rtsched.apply(source="controller.yaml", _sys=k, **kwargs)
+    assert ei.value.file == "controller.yaml" and ei.value.key_path == key and text in str(ei.value)
+    assert k.calls == []
+
+
+@pytest.mark.parametrize(
+    ("text", "cpus"), [("", set()), (None, set()), ("1", {1}), ("2,3", {2, 3}), ("0-2, 5", {0, 1, 2, 5}), ((1, 1), {1})]
+)
+def test_parse_cpus(text, cpus):
+    assert rtsched.parse_cpus(text) == cpus
+
+
+def test_this_test_process_is_not_real_time():
+    cur = rtsched.current()
+    assert cur["policy"] == "other" and cur["priority"] == 0
+    assert set(cur["cpus"]) <= set(range(os.cpu_count() or 1))
