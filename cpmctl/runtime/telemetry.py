@@ -1,0 +1,381 @@
+"""Telemetry: per-cycle records streamed off the hot path to CSV and MCAP.
+
+The loop calls :meth:`TelemetryWriter.offer` with its cycle record. ``offer`` never blocks: it
+writes the record's bytes (one :data:`~cpmctl.runtime.record.REC_BYTES` write, atomic because it
+is below PIPE_BUF) to a non-blocking pipe. The pipe is the bounded queue (its kernel buffer is
+sized to ``queue_size`` records); when it is full the record is dropped and ``dropped`` counts it.
+
+Why a pipe to a writer PROCESS rather than a thread: formatting CSV and JSON is Python work that
+would hold the GIL, and every millisecond the GIL is held is a millisecond the loop thread can
+wake late. The writer process has its own interpreter, runs at normal (nice) priority, and, when
+the daemon dies, reads to the end of the pipe and closes its files cleanly (the MCAP summary is
+written), so the last seconds before a crash are on disk. ``lossless=True`` (experiments in lock
+step) makes ``offer`` block instead of dropping.
+
+Files (either or both):
+
+* CSV with a header whose names carry the units (``t_s, ..., q1_rad, ..., u1_V``), the columns
+  of :data:`cpmctl.runtime.record.COLUMNS`; open with numpy, pandas, a spreadsheet, PlotJuggler;
+* MCAP (needs the optional ``mcap`` package, ``pip install 'cpmctl[mcap]'``): one channel
+  ``/cpm/cycle`` with JSON messages and a JSON-Schema (:func:`cpmctl.runtime.record.json_schema`),
+  which Foxglove opens and plots (e.g. ``/cpm/cycle.q[1]``). Message log times are
+  ``(t + epoch_offset_s)`` in ns: pass ``epoch_offset_s = time.time() - time.monotonic()`` when
+  ``t`` is monotonic time, so the timeline shows wall-clock time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime as dt
+import fcntl
+import importlib.util
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cpmctl.errors import CpmError
+from cpmctl.runtime import record as rec
+
+FORMATS = ("csv", "mcap")
+TOPIC = "/cpm/cycle"
+_PIPE_BUF = getattr(select, "PIPE_BUF", 4096)
+assert rec.REC_BYTES <= _PIPE_BUF, "a record must fit one atomic pipe write"
+
+
+class TelemetryError(CpmError, OSError):
+    """The telemetry writer could not start or its files could not be written."""
+
+
+def mcap_available() -> bool:
+    return importlib.util.find_spec("mcap") is not None
+
+
+def parse_formats(formats: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """'csv', 'csv,mcap' or a sequence -> a tuple of known formats; TelemetryError otherwise."""
+    items = formats.split(",") if isinstance(formats, str) else list(formats)
+    out = tuple(dict.fromkeys(f.strip().lower() for f in items if f.strip()))
+    bad = [f for f in out if f not in FORMATS]
+    if bad or not out:
+        raise TelemetryError(f"telemetry formats must be some of {', '.join(FORMATS)}, got {formats!r}")
+    if "mcap" in out and not mcap_available():
+        raise TelemetryError("telemetry format 'mcap' needs the optional package mcap: pip install 'cpmctl[mcap]'")
+    return out
+
+
+def session_paths(
+    directory: str | os.PathLike, formats: str | tuple[str, ...], now: dt.datetime | None = None, stem: str = "cpmctl"
+) -> dict[str, Path]:
+    """{'csv': <dir>/cpmctl-<UTC>.csv, 'mcap': ...} for the requested formats."""
+    when = (now or dt.datetime.now(dt.timezone.utc)).astimezone(dt.timezone.utc)
+    base = Path(directory) / f"{stem}-{when.strftime('%Y%m%dT%H%M%SZ')}"
+    return {f: base.with_suffix(f".{f}") for f in parse_formats(formats)}
+
+
+class TelemetryWriter:
+    """Streams cycle records to a writer process; see the module doc.
+
+    >>> w = TelemetryWriter(csv_path="run.csv").start()   # doctest: +SKIP
+    >>> w.offer(record)   # every cycle; True if queued, False if dropped
+    >>> w.close()         # at shutdown: waits for the files to be complete
+    """
+
+    def __init__(
+        self,
+        *,
+        csv_path: str | os.PathLike | None = None,
+        mcap_path: str | os.PathLike | None = None,
+        queue_size: int = 4096,
+        decimation: int = 1,
+        lossless: bool = False,
+        epoch_offset_s: float = 0.0,
+        topic: str = TOPIC,
+    ):
+        if csv_path is None and mcap_path is None:
+            raise TelemetryError("telemetry: give csv_path and/or mcap_path")
+        if mcap_path is not None and not mcap_available():
+            raise TelemetryError("telemetry: MCAP output needs the optional package mcap: pip install 'cpmctl[mcap]'")
+        if queue_size < 1 or decimation < 1:
+            raise TelemetryError(f"telemetry: queue_size and decimation must be >= 1, got {queue_size}, {decimation}")
+        self.csv_path = None if csv_path is None else Path(csv_path)
+        self.mcap_path = None if mcap_path is None else Path(mcap_path)
+        self.queue_size = int(queue_size)
+        self.decimation = int(decimation)
+        self.lossless = bool(lossless)
+        self.epoch_offset_s = float(epoch_offset_s)
+        self.topic = topic
+        self.offered = 0  # records given to offer()
+        self.queued = 0  # records written to the pipe
+        self.dropped = 0  # records lost: queue full, or the writer gone
+        self.capacity_records = 0  # the pipe's real capacity in records (known after start)
+        self._fd: int | None = None
+        self._proc: subprocess.Popen | None = None
+        self._dead = False
+        self.exit_code: int | None = None
+
+    # --- lifecycle -----------------------------------------------------------------------------
+    def start(self, timeout: float = 30.0) -> TelemetryWriter:
+        """Spawn the writer; returns once it has opened its files (TelemetryError if it cannot)."""
+        for p in (self.csv_path, self.mcap_path):
+            if p is not None and not p.parent.is_dir():
+                try:
+                    p.parent.mkdir(parents=True, exist_ok=True)
+                except OSError as err:
+                    raise TelemetryError(f"telemetry: cannot create {p.parent}: {err.strerror or err}") from None
+        r, w = os.pipe()
+        sr, sw = os.pipe()
+        self.capacity_records = _size_pipe(w, self.queue_size * rec.REC_BYTES) // rec.REC_BYTES
+        args = [
+            sys.executable,
+            "-c",
+            "from cpmctl.runtime.telemetry import writer_main; raise SystemExit(writer_main())",
+            "--fd",
+            str(r),
+            "--status-fd",
+            str(sw),
+            "--epoch-offset",
+            repr(self.epoch_offset_s),
+            "--topic",
+            self.topic,
+        ]
+        if self.csv_path is not None:
+            args += ["--csv", str(self.csv_path)]
+        if self.mcap_path is not None:
+            args += ["--mcap", str(self.mcap_path)]
+        try:
+            self._proc = subprocess.Popen(args, pass_fds=(r, sw), stdin=subprocess.DEVNULL, close_fds=True)
+        except OSError as err:
+            for fd in (r, w, sr, sw):
+                os.close(fd)
+            raise TelemetryError(f"telemetry: cannot start the writer process: {err.strerror or err}") from None
+        os.close(r)
+        os.close(sw)
+        reply = _read_status(sr, timeout)
+        os.close(sr)
+        if reply != "ok":
+            os.close(w)
+            self._proc.wait(timeout=5.0)
+            self.exit_code = self._proc.returncode
+            self._proc = None
+            raise TelemetryError(f"telemetry: writer failed to start: {reply or 'no answer'}")
+        if not self.lossless:
+            os.set_blocking(w, False)
+        self._fd = w
+        return self
+
+    def close(self, timeout: float = 30.0) -> int | None:
+        """End of stream: the writer drains the queue, completes its files and exits."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if self._proc is not None:
+            try:
+                self.exit_code = self._proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self.exit_code = self._proc.wait()
+            self._proc = None
+        return self.exit_code
+
+    def __enter__(self) -> TelemetryWriter:
+        return self if self._fd is not None else self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- the hot path ------------------------------------------------------------------------------
+    def offer(self, record: np.ndarray) -> bool:
+        """Queue one record (REC_LEN,) float64, C-contiguous. Never blocks (unless lossless)."""
+        self.offered += 1
+        if self.decimation > 1 and (self.offered - 1) % self.decimation:
+            return False
+        if self._fd is None:
+            self.dropped += 1
+            return False
+        try:
+            os.write(self._fd, record)  # the array's buffer, no copy
+        except BlockingIOError:
+            self.dropped += 1
+            return False
+        except OSError:  # EPIPE: the writer died; keep counting, never raise into the loop
+            self.dropped += 1
+            self._dead = True
+            return False
+        self.queued += 1
+        return True
+
+    @property
+    def alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None and not self._dead
+
+    def status(self) -> dict:
+        return {
+            "offered": self.offered,
+            "queued": self.queued,
+            "dropped": self.dropped,
+            "capacity_records": self.capacity_records,
+            "alive": self.alive,
+            "csv": None if self.csv_path is None else str(self.csv_path),
+            "mcap": None if self.mcap_path is None else str(self.mcap_path),
+        }
+
+
+def _size_pipe(fd: int, nbytes: int) -> int:
+    """Grow the pipe's buffer to nbytes (as far as /proc/sys/fs/pipe-max-size lets us)."""
+    setsz = getattr(fcntl, "F_SETPIPE_SZ", 1031)
+    getsz = getattr(fcntl, "F_GETPIPE_SZ", 1032)
+    for size in (nbytes, _pipe_max()):
+        with contextlib.suppress(OSError):
+            fcntl.fcntl(fd, setsz, max(size, 4096))
+            break
+    try:
+        return fcntl.fcntl(fd, getsz)
+    except OSError:
+        return 65536
+
+
+def _pipe_max() -> int:
+    try:
+        return int(Path("/proc/sys/fs/pipe-max-size").read_text())
+    except (OSError, ValueError):
+        return 1 << 20
+
+
+def _read_status(fd: int, timeout: float) -> str:
+    deadline = time.monotonic() + timeout
+    data = b""
+    while b"\n" not in data:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            break
+        ready, _, _ = select.select([fd], [], [], left)
+        if not ready:
+            break
+        chunk = os.read(fd, 4096)
+        if not chunk:
+            break
+        data += chunk
+    return data.decode(errors="replace").strip()
+
+
+# --- the writer process ------------------------------------------------------------------------------
+class _Sinks:
+    """The files: CSV text and/or an MCAP writer. Pure file I/O over record.py's formatting."""
+
+    def __init__(self, csv_path: str | None, mcap_path: str | None, epoch_offset_s: float, topic: str):
+        self._csv = None
+        self._mcap_fh = None
+        self._mcap = None
+        self.rows = 0
+        self._offset_ns = int(round(epoch_offset_s * 1e9))
+        if csv_path:
+            self._csv = open(csv_path, "w", encoding="ascii", newline="")  # noqa: SIM115 - closed in close()
+            self._csv.write(rec.csv_header())
+        if mcap_path:
+            from mcap.writer import CompressionType, Writer
+
+            self._mcap_fh = open(mcap_path, "wb")  # noqa: SIM115
+            self._mcap = Writer(self._mcap_fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+            self._mcap.start(profile="", library="cpmctl")
+            schema = self._mcap.register_schema("cpmctl.CycleRecord", "jsonschema", rec.json_schema_bytes())
+            self._channel = self._mcap.register_channel(topic, "json", schema)
+
+    def write(self, rows: np.ndarray) -> None:
+        if self._csv is not None:
+            self._csv.write(rec.csv_rows(rows))
+        if self._mcap is not None:
+            for row in rows:
+                stamp = max(0, int(round(row[rec.R_T] * 1e9)) + self._offset_ns)
+                data = json.dumps(rec.to_json_obj(row), separators=(",", ":")).encode()
+                self._mcap.add_message(
+                    self._channel,
+                    log_time=stamp,
+                    data=data,
+                    publish_time=stamp,
+                    sequence=int(row[rec.R_CYCLE]) & 0xFFFFFFFF,
+                )
+        self.rows += rows.shape[0]
+
+    def flush(self) -> None:
+        if self._csv is not None:
+            self._csv.flush()
+
+    def close(self) -> None:
+        if self._csv is not None:
+            self._csv.close()
+        if self._mcap is not None:
+            self._mcap.finish()
+            self._mcap_fh.close()
+
+
+class _Stop(Exception):
+    pass
+
+
+def _on_sigterm(signum, frame):  # noqa: ARG001
+    raise _Stop
+
+
+def writer_main(argv: list[str] | None = None) -> int:
+    """The writer process: read records from --fd until EOF, write them, close the files."""
+    ap = argparse.ArgumentParser(prog="cpmctl-telemetry-writer")
+    ap.add_argument("--fd", type=int, required=True)
+    ap.add_argument("--status-fd", type=int, required=True)
+    ap.add_argument("--csv")
+    ap.add_argument("--mcap")
+    ap.add_argument("--epoch-offset", type=float, default=0.0)
+    ap.add_argument("--topic", default=TOPIC)
+    a = ap.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the daemon, which closes the pipe
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    _become_background()
+    try:
+        sinks = _Sinks(a.csv, a.mcap, a.epoch_offset, a.topic)
+    except (OSError, ImportError) as err:
+        os.write(a.status_fd, f"cannot open output: {err}\n".encode())
+        return 2
+    os.write(a.status_fd, b"ok\n")
+    os.close(a.status_fd)
+    buf = bytearray()
+    last_flush = time.monotonic()
+    code = 0
+    try:
+        while True:
+            chunk = os.read(a.fd, 1 << 16)
+            if not chunk:
+                break
+            buf += chunk
+            n = len(buf) // rec.REC_BYTES
+            if n:
+                rows = np.frombuffer(bytes(buf[: n * rec.REC_BYTES]), dtype=np.float64).reshape(n, rec.REC_LEN)
+                del buf[: n * rec.REC_BYTES]
+                sinks.write(rows)
+            now = time.monotonic()
+            if now - last_flush > 0.5:
+                sinks.flush()
+                last_flush = now
+    except _Stop:
+        pass
+    except OSError as err:
+        print(f"cpmctl telemetry writer: {err}", file=sys.stderr)
+        code = 1
+    finally:
+        sinks.close()
+    return code
+
+
+def _become_background() -> None:
+    """Normal scheduling on every CPU at a lower priority, whatever the parent thread had."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    with contextlib.suppress(OSError):
+        os.nice(10)
