@@ -1,0 +1,1 @@
+"""Benchmarks (not tests): measured speeds, reported by ``cpmctl bench --json``."""

@@ -1,0 +1,101 @@
+"""Benchmark of the control law: the numba per-cycle kernel against the NumPy reference.
+
+:func:`run` returns a JSON-ready dict:
+
+* ``law_us_median``: one call of the robust TFL kernel (path_follow_step_k) from Python [us],
+  the median over batches of calls;
+* ``law_numpy_us_median``: one step of the NumPy reference of the same law [us];
+* ``law_speedup``: their ratio;
+* ``pid_us_median``: one call of the PID baseline kernel [us];
+* ``jit_compile_cold_s``: import + first call in a fresh process with an empty NUMBA_CACHE_DIR
+  (everything compiled) [s];
+* ``jit_load_warm_s``: the same in a second process loading from that cache [s].
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "controller.yaml"
+PATH_NAME = "paper-fig3"
+
+# Run in a subprocess: time the import and first call of the kernel (compiling or loading it).
+_FIRST_CALL = """
+import json, time
+t0 = time.perf_counter()
+import numpy as np
+from cpmctl.config.control import load_control
+from cpmctl.control.runner import PathFollower, PidTracker
+cfg = load_control({config!r})
+path = cfg.path({path!r})
+q = np.array([0.0, 0.5, -1.5, 1.0])
+PathFollower(cfg.model.P, path, cfg.tfl_gains("robust")).step(q, np.zeros(4), 1e-3)
+PidTracker(cfg.model.P, path, cfg.pid_gains()).step(q, np.zeros(4), 1e-3)
+print(json.dumps({{"seconds": time.perf_counter() - t0}}))
+"""
+
+
+def _median_call_us(fn, calls: int, batch: int) -> float:
+    """Median over batches of the mean time of one call of fn() [us]."""
+    fn()
+    times = []
+    for _ in range(max(1, calls // batch)):
+        t0 = time.perf_counter_ns()
+        for _ in range(batch):
+            fn()
+        times.append((time.perf_counter_ns() - t0) / batch / 1e3)
+    return float(np.median(times))
+
+
+def _first_call_seconds(config: str, cache_dir: str) -> float:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    code = _FIRST_CALL.format(config=config, path=PATH_NAME)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(json.loads(out.stdout.strip().splitlines()[-1])["seconds"])
+
+
+def run(repeats: int = 20000, config: str | os.PathLike[str] | None = None, jit: bool = True) -> dict:
+    """Measure the law; ``repeats`` kernel calls (the NumPy reference gets repeats / 50)."""
+    from cpmctl.config.control import load_control
+    from cpmctl.control.reference import ReferenceFollower
+    from cpmctl.control.runner import PathFollower, PidTracker
+    from cpmctl.model.kinematics import inverse_kinematics_k
+
+    config = str(DEFAULT_CONFIG if config is None else config)
+    cfg = load_control(config)
+    path = cfg.path(PATH_NAME)
+    P = cfg.model.P
+    # a typical state: 2 mm off the path, moving
+    y = path.point(0.03)
+    y[:3] += 0.002
+    q = np.zeros(4)
+    inverse_kinematics_k(y, P, float(cfg.elbow_sign), q)
+    qd = np.array([0.0, 0.12, -0.2, 0.08])
+    dt = 1e-3
+
+    fast = PathFollower(P, path, cfg.tfl_gains("robust"))
+    ref = ReferenceFollower(P, path, cfg.tfl_gains("robust"))
+    pid = PidTracker(P, path, cfg.pid_gains())
+    law_us = _median_call_us(lambda: fast.step(q, qd, dt), repeats, 200)
+    numpy_us = _median_call_us(lambda: ref.step(q, qd, dt), max(20, repeats // 50), 10)
+    pid_us = _median_call_us(lambda: pid.step(q, qd, dt), repeats, 200)
+    result = {
+        "law_us_median": round(law_us, 3),
+        "law_numpy_us_median": round(numpy_us, 2),
+        "law_speedup": round(numpy_us / law_us, 1),
+        "pid_us_median": round(pid_us, 3),
+        "law_path": PATH_NAME,
+    }
+    if jit:
+        with tempfile.TemporaryDirectory(prefix="cpmctl-numba-") as cache:
+            result["jit_compile_cold_s"] = round(_first_call_seconds(config, cache), 3)
+            result["jit_load_warm_s"] = round(_first_call_seconds(config, cache), 3)
+    return result
