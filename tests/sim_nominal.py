@@ -21,11 +21,28 @@ from cpmctl.model import layout as ML
 from cpmctl.model.dynamics import combined_model_k, make_scratch
 
 
-def perturbed(P: np.ndarray, *, mass: float = 1.0, motor_K: float = 1.0, motor_B: float = 1.0) -> np.ndarray:
-    """A copy of P with every link's inertial parameters scaled by ``mass`` (masses and
-    inertias scaled at unchanged centres of mass) and every motor's K and B scaled."""
+def perturbed(P: np.ndarray, *, mass: float = 1.0, motor_K: float = 1.0, motor_B: float = 1.0,
+              inertia: float | None = None, com_shift: float = 0.0) -> np.ndarray:
+    """A copy of P with each link's mass scaled by ``mass``, its inertia about the COM by
+    ``inertia`` (default: = mass), its COM moved by ``com_shift`` x the link length along the
+    link's x axis, and every motor's K and B scaled."""
     Q = np.array(P, dtype=float)
-    Q[ML.PI0 : ML.PI0 + ML.PI_LEN] *= mass
+    inertia = mass if inertia is None else inertia
+    lengths = (Q[ML.D1], Q[ML.A2], Q[ML.A3], Q[ML.A4])
+    for link in range(ML.N_JOINTS):
+        o = ML.pi_index(link, 0)
+        m = Q[o]
+        c = Q[o + 1 : o + 4] / m
+        Ixx, Ixy, Ixz, Iyy, Iyz, Izz = Q[o + 4 : o + 10]
+        I_origin = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+        shift = lambda m_, c_: m_ * (c_ @ c_ * np.eye(3) - np.outer(c_, c_))  # noqa: E731 (parallel axes)
+        I_com = I_origin - shift(m, c)
+        m2 = mass * m
+        c2 = c + np.array([com_shift * lengths[link], 0.0, 0.0])
+        I2 = inertia * I_com + shift(m2, c2)
+        Q[o] = m2
+        Q[o + 1 : o + 4] = m2 * c2
+        Q[o + 4 : o + 10] = I2[0, 0], I2[0, 1], I2[0, 2], I2[1, 1], I2[1, 2], I2[2, 2]
     for j in range(ML.N_JOINTS):
         Q[ML.mot_index(j, ML.MOT_K)] *= motor_K
         Q[ML.mot_index(j, ML.MOT_B)] *= motor_B
@@ -96,3 +113,53 @@ def _stage_u(ctl, q, qd, u_held, continuous):
         return u_held
     ctl.step(q, qd, 0.0)  # dt = 0: evaluate the law without advancing its integrators
     return ctl.u.copy()
+
+
+def simulate_measured(plant: Plant, ctl, q0, qd0, t_end: float, model_P: np.ndarray, *, dt: float = 1e-3,
+                      extension_resolution: float = 2e-6, waist_counts: float = 4096 * 100,
+                      filter_hz: float = 50.0, latency: int = 1, observer=None) -> Run:
+    """Like :func:`simulate` (zero-order hold) but the controller sees what the robot would:
+    actuator extensions quantised to ``extension_resolution`` [m] and mapped back through
+    l^-1 (14) of the model, the waist quantised to ``waist_counts`` per turn, velocities by
+    finite differences through a first-order ``filter_hz`` low-pass, and its output applied
+    ``latency`` periods late. ``observer`` (another controller of the same path) is evaluated on
+    the TRUE state with dt = 0 and its diagnostics recorded instead of ctl's, for honest metrics."""
+    from cpmctl.model.actuators import actuator_maps_k, joint_angles_from_extension_k
+
+    n = int(round(t_end / dt))
+    q = np.array(q0, dtype=float)
+    qd = np.array(qd0, dtype=float)
+    d, dl, ddl, q_act = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    waist_step = 2.0 * np.pi / waist_counts
+
+    def measure(qt):
+        actuator_maps_k(qt, model_P, d, dl, ddl)
+        joint_angles_from_extension_k(np.round(d / extension_resolution) * extension_resolution, model_P, q_act)
+        return np.concatenate(([np.round(qt[0] / waist_step) * waist_step], q_act))
+
+    q_prev = measure(q)
+    vel = np.zeros(4)
+    a = dt / (dt + 1.0 / (2.0 * np.pi * filter_hz))
+    pending = [np.zeros(4)] * latency
+    out = Run(np.arange(n) * dt, np.zeros((n, 4)), np.zeros((n, 4)), np.zeros((n, 4)),
+              np.zeros((n, ctl.diag.size)), np.zeros(n, dtype=np.int64))
+    for k in range(n):
+        qm = measure(q)
+        vel += a * ((qm - q_prev) / dt - vel)
+        q_prev = qm
+        out.flags[k] = ctl.step(qm, vel.copy(), dt)
+        pending.append(ctl.u.copy())
+        u = pending.pop(0)
+        if observer is not None:
+            observer.step(q, qd, 0.0)
+            out.diag[k] = observer.diag
+        else:
+            out.diag[k] = ctl.diag
+        out.q[k], out.qd[k], out.u[k] = q, qd, u
+        k1q, k1v = qd, plant.accel(q, qd, u)
+        k2q, k2v = qd + 0.5 * dt * k1v, plant.accel(q + 0.5 * dt * k1q, qd + 0.5 * dt * k1v, u)
+        k3q, k3v = qd + 0.5 * dt * k2v, plant.accel(q + 0.5 * dt * k2q, qd + 0.5 * dt * k2v, u)
+        k4q, k4v = qd + dt * k3v, plant.accel(q + dt * k3q, qd + dt * k3v, u)
+        q = q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        qd = qd + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    return out
