@@ -1,9 +1,10 @@
 """Loop statistics: period error and execution time, accumulated without allocation.
 
 :class:`LatencyStats` keeps a fixed histogram (preallocated at construction) plus exact count,
-sum, min and max. Adding a sample is a few integer operations and one increment of a NumPy
-counter; :meth:`LatencyStats.snapshot` does the NumPy work (cumulative sums), and is meant for
-the status thread, a few times per second.
+sum, min and max. Adding a sample is a few integer operations and two counter increments
+(about 0.5 us); :meth:`LatencyStats.snapshot` costs about 10 us (it scans only the fine bins of
+the coarse bin that holds each percentile), fine for the status thread or the loop's periodic
+status publication.
 
 Bins, for the magnitude |x| in microseconds, mirrored for negative values:
 
@@ -64,24 +65,32 @@ _MAG_LO = _magnitude_edges()
 _MAG_HI = np.append(_MAG_LO[1:], np.inf)
 # Upper edge (towards +inf) of every fine bin over the signed axis.
 UPPER_EDGES_US = np.concatenate([-_MAG_LO[::-1], _MAG_HI])
+# The coarse (display) bins: 0 = below the first edge, k = [edge_k-1, edge_k), last = above.
+_DISPLAY_CUTS = [bin_index(float(e)) for e in DISPLAY_EDGES_US]  # first fine bin of each edge
+_COARSE_LO = [0, *_DISPLAY_CUTS]  # fine-bin range [lo, hi) of each coarse bin
+_COARSE_HI = [*_DISPLAY_CUTS, N_BINS]
+_COARSE_OF = np.searchsorted(np.array(_DISPLAY_CUTS), np.arange(N_BINS), side="right").tolist()
 
 
 class LatencyStats:
     """Accumulator of one timing quantity (e.g. period error) in seconds or nanoseconds.
 
-    Not locked: one thread adds, others may snapshot (a snapshot is consistent with itself,
-    its count is taken from the copied histogram).
+    Two levels: the fine bins (a preallocated NumPy array) and the coarse display bins (a short
+    list). A percentile finds its coarse bin first, then scans only that bin's fine bins, so a
+    snapshot costs a few microseconds. Not locked: one thread adds, others may snapshot.
     """
 
-    __slots__ = ("name", "_counts", "count", "sum_us", "min_us", "max_us")
+    __slots__ = ("name", "_counts", "_coarse", "count", "sum_us", "min_us", "max_us")
 
     def __init__(self, name: str = ""):
         self.name = name
         self._counts = np.zeros(N_BINS, dtype=np.int64)
+        self._coarse = [0] * (len(DISPLAY_EDGES_US) + 1)
         self.reset()
 
     def reset(self) -> None:
         self._counts[:] = 0
+        self._coarse[:] = [0] * len(self._coarse)
         self.count = 0
         self.sum_us = 0.0
         self.min_us = math.inf
@@ -91,7 +100,9 @@ class LatencyStats:
         """Add one sample [us]. Non-finite samples are ignored."""
         if not math.isfinite(x_us):
             return
-        self._counts[bin_index(x_us)] += 1
+        i = bin_index(x_us)
+        self._counts[i] += 1
+        self._coarse[_COARSE_OF[i]] += 1
         self.count += 1
         self.sum_us += x_us
         if x_us > self.max_us:
@@ -111,45 +122,51 @@ class LatencyStats:
         """A copy of the fine histogram (N_BINS counts; bin i covers up to UPPER_EDGES_US[i])."""
         return self._counts.copy()
 
-    def percentiles(self, ps: tuple[float, ...], counts: np.ndarray | None = None) -> list[float]:
+    def percentiles(self, ps: tuple[float, ...]) -> list[float]:
         """Percentiles [us] for fractions ``ps`` in (0, 1]; NaN when empty. See the module doc."""
-        counts = self._counts.copy() if counts is None else counts
-        n = int(counts.sum())
-        if n == 0:
-            return [math.nan for _ in ps]
-        cum = np.cumsum(counts)
+        return self._percentiles(list(self._coarse), ps)
+
+    def _percentiles(self, coarse: list[int], ps: tuple[float, ...]) -> list[float]:
+        n = sum(coarse)
         out = []
         for p in ps:
             if not 0.0 < p <= 1.0:
                 raise ValueError(f"percentile fraction must be in (0, 1], got {p}")
+            if n == 0:
+                out.append(math.nan)
+                continue
             rank = max(1, math.ceil(p * n - 1e-9))
-            i = int(np.searchsorted(cum, rank, side="left"))
-            out.append(float(min(UPPER_EDGES_US[i], self.max_us)))  # clamp: never above the exact max
+            below = 0
+            c = 0
+            while c < len(coarse) - 1 and below + coarse[c] < rank:
+                below += coarse[c]
+                c += 1
+            lo, hi = _COARSE_LO[c], _COARSE_HI[c]
+            cum = np.cumsum(self._counts[lo:hi])
+            j = lo + min(int(np.searchsorted(cum, rank - below, side="left")), hi - lo - 1)
+            out.append(float(min(UPPER_EDGES_US[j], self.max_us)))  # clamp: never above the exact max
         return out
 
-    def display_histogram(self, counts: np.ndarray | None = None) -> dict:
+    def display_histogram(self) -> dict:
         """Coarse histogram: ``{"edges_us": [...], "counts": [...]}`` with len(counts) = len(edges) + 1."""
-        counts = self._counts.copy() if counts is None else counts
-        cut = [bin_index(float(e)) for e in DISPLAY_EDGES_US]
-        parts = np.split(counts, cut)
-        return {"edges_us": list(DISPLAY_EDGES_US), "counts": [int(p.sum()) for p in parts]}
+        return {"edges_us": list(DISPLAY_EDGES_US), "counts": list(self._coarse)}
 
     def snapshot(self) -> dict:
         """p50, p99, max, mean, min [us], count and the coarse histogram, as plain JSON types.
 
-        Statistics of an empty accumulator are None (JSON null), never NaN.
+        Statistics of an empty accumulator are None (JSON null), never NaN. Costs a few
+        microseconds: safe to call from the status thread or, now and then, from the loop.
         """
-        counts = self._counts.copy()
-        n = int(counts.sum())
-        p50, p99 = self.percentiles((0.5, 0.99), counts)
+        coarse = list(self._coarse)
+        p50, p99 = self._percentiles(coarse, (0.5, 0.99))
         return {
-            "count": n,
+            "count": sum(coarse),
             "p50_us": _json_num(p50),
             "p99_us": _json_num(p99),
             "max_us": _json_num(self.max_us),
             "min_us": _json_num(self.min_us),
             "mean_us": _json_num(self.sum_us / self.count) if self.count else None,
-            "histogram": self.display_histogram(counts),
+            "histogram": {"edges_us": list(DISPLAY_EDGES_US), "counts": coarse},
         }
 
 
