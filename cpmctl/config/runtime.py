@@ -115,7 +115,9 @@ class SafetyConfig:
         doc="FAULT if the path-deviation check has not armed (error below the bound) by then; 0 = never",
     )
     singularity_margin_floor: float = param(
-        default=1e-4, rule=ge(0.0), doc="FAULT when rcond_1(beta) (TFL) or rcond_1(J) (PID) falls below this"
+        default=2e-3, rule=ge(0.0),
+        doc="FAULT (controlled stop) when rcond_1(beta) (TFL) or rcond_1(J) (PID) falls below this; keep it "
+        "above controllers.singularity.margin_floor so the supervisor acts before the law zeroes u",
     )
     enable_timeout: float = param(
         unit="s", default=0.5, rule=gt(0.0), doc="the firmware must report ENABLED this soon after ENABLE"
@@ -124,6 +126,7 @@ class SafetyConfig:
         unit="s", default=0.3, rule=ge(0.0),
         doc="category-1 faults hold the pose this long before 0 V and DISABLE",
     )
+    max_path_speed: float = param(unit="m/s", default=0.2, rule=gt(0.0), doc="largest |speed| a start may ask")
     max_bus_errors: int = param(default=1, rule=ge(1), doc="FAULT after this many CAN bus errors")
 
 

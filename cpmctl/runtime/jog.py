@@ -163,7 +163,7 @@ class Jog:
         self.velocity = 0.0
 
     def expired(self, now: float) -> bool:
-        return now - self.renewed >= self.cfg.lease
+        return now - self.renewed >= self.cfg.lease - 1e-9  # (float time: 10.35 - 10.15 < 0.2)
 
     def step(self, q: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray, dt: float) -> int:
         """Advance the reference one cycle; fills qd_ref, updates q_ref; returns JOG_* flags."""
