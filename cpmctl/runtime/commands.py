@@ -1,0 +1,118 @@
+"""Control-socket commands: validation of JSON requests into typed :class:`Command` objects.
+
+Requests are ``{"cmd": NAME, ...}`` with SI values (speed in m/s, joint velocity in rad/s,
+Cartesian velocity in m/s). Validation is pure (it reads only the immutable config), so the
+socket thread runs it and the control loop receives ready-made commands -- including the law's
+preallocated arrays for ``start`` -- and never waits on anything. A bad request raises
+:class:`~cpmctl.errors.CommandError` naming the command, the field and the value.
+
+    status                                         the latest status snapshot
+    start   [path NAME] [controller robust|state-feedback|pid] [speed M_S]
+    stop                                           controlled stop (speed ramps to 0, then HOLD)
+    estop                                          0 V and firmware DISABLE, this cycle
+    reset                                          leave FAULT (-> DISABLED), clear firmware faults
+    hold                                           joint position hold (enables from DISABLED)
+    disable                                        0 V and DISABLE (not an emergency)
+    jog     joint 1..4 | axis x|y|z, velocity V    start or renew a jog lease
+    jog     stop: true                             end the jog (-> HOLD)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from cpmctl.control.runner import PathFollower, PidTracker
+from cpmctl.errors import CommandError, CpmError
+
+CONTROLLERS = {"robust": "robust", "state-feedback": "state_feedback", "state_feedback": "state_feedback",
+               "pid": "pid"}
+ALLOWED_KEYS: dict[str, frozenset[str]] = {
+    "status": frozenset(),
+    "start": frozenset({"path", "controller", "speed"}),
+    "stop": frozenset(),
+    "estop": frozenset(),
+    "reset": frozenset(),
+    "hold": frozenset(),
+    "disable": frozenset(),
+    "jog": frozenset({"joint", "axis", "velocity", "stop"}),
+}
+
+
+@dataclass(frozen=True)
+class PreparedRun:
+    """A validated ``start``: the law holder with its own arrays, ready for the loop."""
+
+    path: str
+    controller: str  # robust | state_feedback | pid
+    speed: float  # eta_2^2ref [m/s]
+    holder: Any  # PathFollower | PidTracker
+
+
+@dataclass(frozen=True)
+class Command:
+    name: str
+    run: PreparedRun | None = None
+    jog: tuple[str, int, float] | None = None  # (kind, index, velocity) from Jog.validate
+    jog_stop: bool = False
+
+
+class CommandParser:
+    """Turns requests into Commands against one controller config (thread-safe: read-only)."""
+
+    def __init__(self, control, jog_validator, max_speed: float):
+        self.control = control  # cpmctl.config.control.ControlConfig
+        self.jog_validator = jog_validator  # Jog.validate(joint, axis, velocity)
+        self.max_speed = max_speed
+        self.default_path = next(iter(control.paths))
+
+    def parse(self, req: Mapping[str, Any]) -> Command:
+        name = req.get("cmd")
+        if not isinstance(name, str):
+            raise CommandError(f"request needs a string 'cmd' (one of {', '.join(ALLOWED_KEYS)}), got {name!r}")
+        if name not in ALLOWED_KEYS:
+            raise CommandError(f"unknown command {name!r} (expected one of {', '.join(ALLOWED_KEYS)})")
+        extra = sorted(set(req) - {"cmd"} - ALLOWED_KEYS[name])
+        if extra:
+            allowed = ", ".join(sorted(ALLOWED_KEYS[name])) or "none"
+            raise CommandError(f"{name}: unknown field {extra[0]!r} (allowed: {allowed})")
+        if name == "start":
+            return Command(name, run=self._start(req))
+        if name == "jog":
+            if req.get("stop", False) is True:
+                if len(set(req) - {"cmd", "stop"}):
+                    raise CommandError("jog: 'stop' takes no other fields")
+                return Command(name, jog_stop=True)
+            if "stop" in req and req["stop"] is not False:
+                raise CommandError(f"jog: 'stop' must be true or false, got {req['stop']!r}")
+            if "velocity" not in req:
+                raise CommandError("jog: missing field 'velocity'")
+            return Command(name, jog=self.jog_validator(req.get("joint"), req.get("axis"), req["velocity"]))
+        return Command(name)
+
+    def _start(self, req: Mapping[str, Any]) -> PreparedRun:
+        path_name = req.get("path", self.default_path)
+        if not isinstance(path_name, str):
+            raise CommandError(f"start: 'path' must be a path name, got {path_name!r}")
+        if path_name not in self.control.paths:
+            raise CommandError(f"start: unknown path {path_name!r} (known: {', '.join(self.control.paths)})")
+        ctl = req.get("controller", "robust")
+        if ctl not in CONTROLLERS:
+            raise CommandError(f"start: 'controller' must be robust, state-feedback or pid, got {ctl!r}")
+        ctl = CONTROLLERS[ctl]
+        speed = req.get("speed", self.control.controllers.tangential.speed_ref)
+        if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not math.isfinite(speed):
+            raise CommandError(f"start: 'speed' must be a finite number in m/s, got {speed!r}")
+        if abs(speed) > self.max_speed:
+            raise CommandError(f"start: speed {speed * 1e3:g} mm/s exceeds the limit {self.max_speed * 1e3:g} mm/s")
+        path = self.control.paths[path_name]
+        try:
+            if ctl == "pid":
+                holder = PidTracker(self.control.model.P, path, self.control.pid_gains(float(speed)))
+            else:
+                holder = PathFollower(self.control.model.P, path, self.control.tfl_gains(ctl, float(speed)))
+        except CpmError as err:
+            raise CommandError(f"start: {err}") from None
+        return PreparedRun(path_name, ctl, float(speed), holder)

@@ -1,0 +1,562 @@
+"""THE control cycle. One :meth:`Controller.cycle` = receive this cycle's encoder frames (protocol
+codec, newest sequence number wins), estimate q and q', apply queued commands, supervise, evaluate
+the one law kernel of the mode, saturate, encode and send the voltage command, fill the record.
+
+It never sleeps and takes the time as an argument, so the same object runs under the real-time
+daemon loop (:mod:`cpmctl.runtime.daemon`) and lock-step, as fast as possible, against the
+in-process emulator (the experiments)::
+
+    ctl = Controller(control, runtime_sections(cfg), link)   # link: e.g. the emulator's PumpedLink
+    ctl.handshake()                                          # version, watchdog, first encoder frame
+    ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "robust"})
+    for k in range(n):
+        ctl.cycle(k * ctl.period)                            # ctl.rec: this cycle's record
+
+What each mode outputs: DISABLED 0 V; HOLD / JOG the joint servo (:mod:`.servo`); PATH the TFL
+kernel (robust (27) or state feedback); TRAJECTORY the PID baseline; STOPPING the same kernel with
+the speed reference ramping to 0, then HOLD; FAULT 0 V + DISABLE (immediately, or after a short
+controlled hold for the faults listed in :mod:`.supervisor`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+
+import numpy as np
+
+from cpmctl.config.runtime import RuntimeSections, seconds_to_cycles
+from cpmctl.control import layout as CL
+from cpmctl.errors import CommandError
+from cpmctl.runtime.commands import Command, CommandParser, PreparedRun
+from cpmctl.runtime.estimator import EST_NOT_NEWER, EST_OK, S_RAW, Estimator
+from cpmctl.runtime.firmware_session import FirmwareSession, fault_names
+from cpmctl.runtime.jog import Jog
+from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode, ModeMachine
+from cpmctl.runtime.record import new_record
+from cpmctl.runtime.record_fill import fill_record_k
+from cpmctl.runtime.servo import (
+    SERVO_NONFINITE,
+    SERVO_SATURATED,
+    SERVO_STATE_LEN,
+    SERVO_WORK_LEN,
+    joint_servo_k,
+    pack_servo,
+)
+from cpmctl.runtime.supervisor import FaultCode, FaultRecord, Supervisor
+from firmware_protocol import CommandCode, DeviceState
+
+log = logging.getLogger("cpmctl.controller")
+
+JOG_LIMIT_MARGIN = 0.01  # rad: a jog stops this far inside the soft joint limits
+MAX_FAULTS_KEPT = 8
+SINGULAR_FLAGS = CL.F_SINGULAR | CL.F_CENTRE | CL.F_AUTHORITY
+
+
+class _Pending:
+    """A command posted by another thread, answered by the loop (a tiny future)."""
+
+    __slots__ = ("command", "event", "reply")
+
+    def __init__(self, command: Command):
+        self.command = command
+        self.event = threading.Event()
+        self.reply: dict | None = None
+
+
+class Controller:
+    def __init__(self, control, rt: RuntimeSections, link, *, recorder=None, telemetry=None):
+        self.control = control
+        self.rt = rt
+        model = control.model
+        self.model = model
+        self.P = model.P
+        self.vlim = float(model.voltage_limit)
+        self.period = rt.loop.period
+        self.modes = ModeMachine()
+        self.est = Estimator(self.P, rt.estimator, self.period)
+        self.sup = Supervisor(rt.safety, self.P, model.joint_limits, self.period)
+        self.jog = Jog(rt.jog, self.P, self.sup.q_lo + JOG_LIMIT_MARGIN, self.sup.q_hi - JOG_LIMIT_MARGIN)
+        self.parser = CommandParser(control, self.jog.validate, rt.safety.max_path_speed)
+        self.fw = FirmwareSession(link, heartbeat_every=max(1, int(round(rt.loop.rate_hz / 10))))
+        self.recorder = recorder
+        self.telemetry = telemetry
+        # servo (HOLD, JOG, controlled stops)
+        self.H = pack_servo(rt.hold, self.vlim)
+        self.servo_state = np.zeros(SERVO_STATE_LEN)
+        self.servo_work = np.zeros(SERVO_WORK_LEN)
+        self.q_ref = np.zeros(4)
+        self.qd_ref = np.zeros(4)
+        # the law of PATH / TRAJECTORY / STOPPING
+        self.run: PreparedRun | None = None
+        self.speed_ref = 0.0  # eta_2^2ref now [m/s] (ramps in STOPPING)
+        self.stop_ramp_done_at = math.inf
+        self.zero_diag = np.zeros(CL.DIAG_LEN)
+        self.diag = self.zero_diag  # the diagnostics of this cycle's law (zeros outside the path modes)
+        self.flags = 0
+        # output
+        self.u = np.zeros(4)
+        self.rec = new_record()
+        self.saturated_cycles = 0
+        self.saturated_axis = [0, 0, 0, 0]
+        # faults
+        self.faults: list[FaultRecord] = []
+        self.fault_zero_at = math.inf  # when a controlled-stop fault goes to 0 V
+        self.fault_zeroed = True
+        self.fault_count = 0
+        self.this_fault = 0
+        self.enabled_at = math.inf  # when ENABLE was sent
+        self.fw_grace_until = 0.0
+        # commands from other threads, and the status they read
+        self.inbox: queue.SimpleQueue[_Pending] = queue.SimpleQueue()
+        self.snapshot: dict = {}
+        self.publish_every = max(1, int(round(rt.loop.rate_hz / 50)))
+        self.cycles = 0
+        self.now = 0.0
+        self._last_now: float | None = None
+        self.timing = None  # LoopTiming of the real-time loop, if any
+        self.last_lapse: dict | None = None
+        self.last_run: PreparedRun | None = None
+
+    # --- start-up --------------------------------------------------------------------------------
+    def handshake(self, timeout: float | None = None, **kw) -> None:
+        """Version check, firmware watchdog, first fresh encoder cycle (taken as the initial state)."""
+        t = self.rt.transport
+        first = self.fw.handshake(t.handshake_timeout if timeout is None else timeout, t.watchdog_timeout,
+                                  self.period, **kw)
+        code = self.est.update(first.seq, first.position)
+        if code != EST_OK:
+            self._fault(FaultCode.ENCODER_IMPLAUSIBLE, f"first encoder sample: {self.est.describe_rejection()}", 0.0)
+
+    # --- commands ------------------------------------------------------------------------------
+    def request(self, req: dict) -> dict:
+        """Validate and apply a request now (the loop's own thread, or lock-step use)."""
+        if req.get("cmd") == "status":
+            return {"ok": True, **self.status()}
+        try:
+            cmd = self.parser.parse(req)
+        except CommandError as err:
+            return {"ok": False, "error": str(err), "kind": "invalid"}
+        return self.apply(cmd, self.now)
+
+    def post(self, cmd: Command, timeout: float = 1.0) -> dict:
+        """From another thread: hand a parsed command to the loop and wait for its answer."""
+        p = _Pending(cmd)
+        self.inbox.put(p)
+        if not p.event.wait(timeout):
+            return {"ok": False, "error": f"{cmd.name}: the control loop did not answer within {timeout:g} s",
+                    "kind": "refused"}
+        return p.reply or {"ok": False, "error": "no reply", "kind": "refused"}
+
+    def _drain(self, now: float) -> None:
+        inbox = self.inbox
+        while True:
+            try:
+                p = inbox.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                p.reply = self.apply(p.command, now)
+            except Exception as err:  # noqa: BLE001 - never let a command kill the loop
+                log.exception("command %s failed", p.command.name)
+                p.reply = {"ok": False, "error": f"{p.command.name}: internal error: {err}", "kind": "refused"}
+            p.event.set()
+
+    def apply(self, cmd: Command, now: float) -> dict:
+        """Apply one validated command; the reply says whether it was accepted."""
+        mode = self.modes.mode
+        name = cmd.name
+        if name == "estop":
+            self.estop("estop command", now)
+            return self._ok()
+        if name == "disable":
+            if mode == Mode.FAULT:
+                return self._refuse("disable: in FAULT; use reset")
+            if mode != Mode.DISABLED:
+                self._go(Mode.DISABLED, "disable command", now)
+                self._zero_and_disable()
+            return self._ok()
+        if name == "reset":
+            if mode != Mode.FAULT:
+                return self._refuse(f"reset: nothing to reset (mode {mode.name})") if not self.fw.fw_faults \
+                    else self._clear_firmware(now)
+            return self._reset(now)
+        if mode == Mode.FAULT:
+            return self._refuse(f"{name}: in FAULT ({self._fault_line()}); reset first")
+        if name == "hold":
+            if mode == Mode.HOLD:
+                return self._ok()
+            self._enter_hold(f"hold command (from {mode.name})", now, from_ref=mode == Mode.JOG)
+            return self._ok()
+        if name == "stop":
+            if mode in (Mode.PATH, Mode.TRAJECTORY):
+                self._go(Mode.STOPPING, f"stop command: ramping {self.speed_ref * 1e3:.0f} mm/s to 0 at "
+                         f"{self.rt.stop.deceleration:g} m/s^2", now)
+                return self._ok()
+            if mode == Mode.JOG:
+                self._enter_hold("stop command (jog)", now, from_ref=True)
+                return self._ok()
+            if mode in (Mode.STOPPING, Mode.HOLD, Mode.DISABLED):
+                return self._ok()
+        if name == "start":
+            if mode not in (Mode.DISABLED, Mode.HOLD):
+                return self._refuse(f"start: refused in {mode.name}; stop first")
+            return self._start(cmd.run, now)
+        if name == "jog":
+            return self._jog(cmd, now)
+        return self._refuse(f"{name}: not allowed in {mode.name}")
+
+    def _ok(self) -> dict:
+        return {"ok": True, "mode": self.modes.mode.name}
+
+    def _refuse(self, text: str) -> dict:
+        return {"ok": False, "error": text, "kind": "refused", "mode": self.modes.mode.name}
+
+    # --- mode changes ------------------------------------------------------------------------------
+    def _go(self, new: Mode, reason: str, now: float) -> None:
+        old = self.modes.mode
+        self.modes.transition(new, reason, now)
+        if old not in ACTIVE and new in ACTIVE:
+            self.fw.command(CommandCode.ENABLE)
+            self.enabled_at = now
+        if old == Mode.JOG and new != Mode.JOG:
+            self.jog.end()
+        if new not in ON_PATH:
+            self.diag = self.zero_diag
+            if new != Mode.FAULT and self.run is not None:
+                self.last_run = self.run  # for the transversal error shown while holding
+                self.run = None
+
+    def _enter_hold(self, reason: str, now: float, from_ref: bool = False) -> None:
+        """HOLD at the current reference (after JOG) or the measured pose."""
+        if not from_ref:
+            self.q_ref[:] = self.est.q
+            self.servo_state[:] = 0.0
+        self.qd_ref[:] = 0.0
+        self._go(Mode.HOLD, reason, now)
+
+    def _start(self, run: PreparedRun | None, now: float) -> dict:
+        assert run is not None
+        new = Mode.TRAJECTORY if run.controller == "pid" else Mode.PATH
+        self.run = run
+        self.speed_ref = run.speed
+        self.stop_ramp_done_at = math.inf
+        self.sup.start_path(now)
+        self.diag = run.holder.diag
+        self._go(new, f"start: {run.controller} on {run.path} at {run.speed * 1e3:.0f} mm/s", now)
+        return self._ok()
+
+    def _jog(self, cmd: Command, now: float) -> dict:
+        mode = self.modes.mode
+        if cmd.jog_stop:
+            if mode == Mode.JOG:
+                self._enter_hold("jog stop", now, from_ref=True)
+            return self._ok()
+        kind, index, velocity = cmd.jog
+        if mode == Mode.JOG:
+            if (kind, index) == (self.jog.kind, self.jog.index):
+                self.jog.velocity = velocity
+                self.jog.renew(now)
+            else:
+                self.jog.begin(kind, index, velocity, now)
+            return self._ok()
+        if mode not in (Mode.DISABLED, Mode.HOLD):
+            return self._refuse(f"jog: refused in {mode.name}; stop first")
+        if mode == Mode.DISABLED:
+            self.q_ref[:] = self.est.q
+            self.servo_state[:] = 0.0
+        self.jog.begin(kind, index, velocity, now)
+        self._go(Mode.JOG, f"jog {kind} {index + 1 if kind == 'joint' else 'xyz'[index]} at {velocity:g} "
+                 f"{'rad/s' if kind == 'joint' else 'm/s'}", now)
+        return self._ok()
+
+    def estop(self, reason: str, now: float) -> None:
+        """0 V and firmware DISABLE in this cycle."""
+        if self.modes.mode not in (Mode.DISABLED, Mode.FAULT):
+            self._go(Mode.DISABLED, reason, now)
+        self._zero_and_disable()
+
+    def _zero_and_disable(self) -> None:
+        self.u[:] = 0.0
+        self.fw.command(CommandCode.DISABLE)
+        self.enabled_at = math.inf
+
+    def _reset(self, now: float) -> dict:
+        self.faults.clear()
+        self.sup.reset()
+        self.est.reset()
+        self.fw.assembler.reset()
+        self.fault_zero_at = math.inf
+        self.fault_zeroed = True
+        self.run = None
+        self._go(Mode.DISABLED, "reset command", now)
+        return self._clear_firmware(now)
+
+    def _clear_firmware(self, now: float) -> dict:
+        self.fw.command(CommandCode.CLEAR_FAULT)
+        self.fw.fw_faults = 0
+        self.fw_grace_until = now + self.rt.safety.enable_timeout
+        return self._ok()
+
+    def _fault(self, code: FaultCode, reason: str, now: float) -> None:
+        if any(f.code == code for f in self.faults):
+            return
+        rec = FaultRecord(code, reason, now)
+        if len(self.faults) < MAX_FAULTS_KEPT:
+            self.faults.append(rec)
+        self.fault_count += 1
+        self.this_fault = int(code)
+        if self.modes.mode == Mode.FAULT:
+            if not rec.controlled_stop and not self.fault_zeroed:  # escalate to 0 V now
+                self._zero_and_disable()
+                self.fault_zeroed = True
+            return
+        was_active = self.modes.mode in ACTIVE
+        self._go(Mode.FAULT, f"{code.name}: {reason}", now)
+        if rec.controlled_stop and was_active:
+            self.q_ref[:] = self.est.q
+            self.qd_ref[:] = 0.0
+            self.fault_zero_at = now + self.rt.safety.controlled_stop_time
+            self.fault_zeroed = False
+        else:
+            self._zero_and_disable()
+            self.fault_zeroed = True
+        if self.recorder is not None:
+            self.recorder.trigger(reason, code.name.lower(), extra={"faults": [f.as_dict() for f in self.faults]})
+
+    def _fault_line(self) -> str:
+        return "; ".join(f"{f.code.name}: {f.reason}" for f in self.faults[:2]) or "no fault recorded"
+
+    # --- the cycle ----------------------------------------------------------------------------------
+    def cycle(self, now: float) -> None:
+        """One control cycle at time ``now`` [s]."""
+        last = self._last_now
+        dt = self.period if last is None else min(max(now - last, 0.0), 10.0 * self.period)
+        self._last_now = now
+        self.now = now
+        self.this_fault = 0
+        fw = self.fw
+
+        # 1. receive
+        fresh = fw.receive(now)
+        if fw.link_error:
+            self._fault(FaultCode.TRANSPORT, fw.link_error, now)
+        if fw.bus_error:
+            f = self.sup.bus_error(fw.bus_error, now)
+            if f:
+                self._fault(f.code, f.reason, now)
+
+        # 2. estimate
+        sample_ok = False
+        if fresh is not None:
+            code = self.est.update(fresh.seq, fresh.position)
+            if code == EST_OK:
+                sample_ok = True
+            elif code != EST_NOT_NEWER:
+                self._fault(FaultCode.ENCODER_IMPLAUSIBLE, self.est.describe_rejection(), now)
+            ef = fresh.encoder_fault
+            if ef[0] or ef[1] or ef[2] or ef[3]:
+                axes = [n for n, b in zip(("waist", "shoulder", "elbow", "wrist"), ef, strict=True) if b]
+                self._fault(FaultCode.ENCODER_FAULT, f"firmware flags the encoder of {', '.join(axes)} invalid", now)
+        f = self.sup.sample(sample_ok, now)
+        if f:
+            self._fault(f.code, f.reason, now)
+
+        # 3. commands from the socket
+        self._drain(now)
+
+        # 4. supervise
+        self._supervise(now)
+
+        # 5. law of the mode, 6. saturate
+        self._law(now, dt)
+
+        # 7. transmit
+        fw.send_cycle(self.u)
+        if fw.link_error and self.modes.mode != Mode.FAULT:
+            self._fault(FaultCode.TRANSPORT, fw.link_error, now)
+
+        # 8. record, publish
+        tm = self.timing
+        fill_record_k(self.rec, now, self.cycles, fw.last_sent_seq, int(self.modes.mode), self.this_fault,
+                      self.flags, fw.fw_faults, self.est.S[S_RAW : S_RAW + 4], self.est.q, self.est.qd, self.P,
+                      self.diag, self.u, 0.0 if tm is None else tm.period_error_ns * 1e-9,
+                      0.0 if tm is None else tm.last_exec_ns * 1e-9)
+        if self.recorder is not None:
+            self.recorder.push(self.rec)
+        if self.telemetry is not None:
+            self.telemetry.offer(self.rec)
+        self.cycles += 1
+        if self.cycles % self.publish_every == 0:
+            self.snapshot = self.status()
+
+    def _supervise(self, now: float) -> None:
+        fw = self.fw
+        mode = self.modes.mode
+        tm = self.timing
+        if tm is not None and tm.consecutive_misses:
+            f = self.sup.overrun(tm.consecutive_misses, self.rt.loop.max_consecutive_misses, now)
+            if f:
+                self._fault(f.code, f.reason, now)
+        if now >= self.fw_grace_until:
+            if fw.fw_faults:
+                self._fault(FaultCode.FIRMWARE_FAULT,
+                            f"firmware reports faults: {', '.join(fault_names(fw.fw_faults))}", now)
+            elif fw.state == DeviceState.FAULT:
+                self._fault(FaultCode.FIRMWARE_FAULT, "firmware is in FAULT", now)
+        mode = self.modes.mode
+        if mode in ACTIVE:
+            if fw.state != DeviceState.ENABLED and now - self.enabled_at > self.rt.safety.enable_timeout:
+                st = fw.status
+                why = "" if st is None else f"; last command result {st.cmd_result.name}"
+                self._fault(FaultCode.FIRMWARE_STATE,
+                            f"firmware is {DeviceState(fw.state).name}, not ENABLED, "
+                            f"{now - self.enabled_at:.3f} s after ENABLE{why}", now)
+            elif self.est.started:
+                f = self.sup.limits(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4], now)
+                if f:
+                    self._fault(f.code, f.reason, now)
+
+    def _law(self, now: float, dt: float) -> None:
+        mode = self.modes.mode
+        u = self.u
+        self.flags = 0
+        if mode == Mode.DISABLED:
+            u[:] = 0.0
+            return
+        if mode == Mode.FAULT:
+            if self.fault_zeroed:
+                u[:] = 0.0
+                return
+            if now >= self.fault_zero_at:
+                self._zero_and_disable()
+                self.fault_zeroed = True
+                log.warning("controlled stop done: 0 V, firmware disabled")
+                return
+            self._servo(dt)
+            return
+        if mode == Mode.HOLD:
+            self._servo(dt)
+            return
+        if mode == Mode.JOG:
+            if self.jog.expired(now):
+                renewed = self.jog.renewed
+                self.last_lapse = {"renewed": renewed, "lapsed": now, "after_s": now - renewed}
+                self._enter_hold(f"jog lease lapsed ({(now - renewed) * 1e3:.0f} ms without renewal)", now,
+                                 from_ref=True)
+                self._servo(dt)
+                return
+            self.jog.step(self.est.q, self.q_ref, self.qd_ref, dt)
+            self._servo(dt)
+            return
+        # PATH, TRAJECTORY, STOPPING: the run's kernel
+        run = self.run
+        assert run is not None
+        holder = run.holder
+        if mode == Mode.STOPPING:
+            self._ramp(holder, now, dt)
+            if self.modes.mode == Mode.HOLD:
+                self._servo(dt)
+                return
+        flags = holder.step(self.est.q, self.est.qd, dt)
+        self.flags = flags
+        diag = holder.diag
+        u[:] = holder.u
+        if flags & CL.F_SATURATED:
+            self._count_saturation()
+        if flags & CL.F_ZERO_OUTPUT:
+            names = ", ".join(CL.flag_names(flags & CL.F_ZERO_OUTPUT))
+            if flags & SINGULAR_FLAGS:
+                self._fault(FaultCode.SINGULARITY, f"the {run.controller} law reports {names} "
+                            f"(margin {diag[CL.D_MARGIN]:.3g})", now)
+            else:
+                self._fault(FaultCode.LAW_FAULT, f"the {run.controller} law gave no output: {names}", now)
+        else:
+            what = "J(q_ref)" if run.controller == "pid" else "beta"
+            f = self.sup.margin(diag[CL.D_MARGIN], what, now) or \
+                self.sup.deviation(diag[CL.D_DISTANCE], self.speed_ref, now)
+            if f:
+                self._fault(f.code, f.reason, now)
+        if self.modes.mode == Mode.FAULT and not self.fault_zeroed:
+            self._servo(dt)  # a controlled-stop fault: hold from this very cycle
+        elif self.modes.mode == Mode.FAULT:
+            u[:] = 0.0
+
+    def _ramp(self, holder, now: float, dt: float) -> None:
+        """STOPPING: speed reference -> 0 at the configured deceleration, then HOLD when settled."""
+        v = self.speed_ref
+        step = self.rt.stop.deceleration * dt
+        v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
+        self.speed_ref = v
+        idx = CL.PG_SPEED_REF if self.run.controller == "pid" else CL.G_SPEED_REF
+        holder.gains[idx] = v
+        if v == 0.0:
+            if self.stop_ramp_done_at == math.inf:
+                self.stop_ramp_done_at = now
+            speed = abs(holder.diag[CL.D_ETA + 1])
+            waited = now - self.stop_ramp_done_at
+            if speed < self.rt.stop.settle_speed or waited > self.rt.stop.timeout:
+                why = f"speed {speed * 1e3:.1f} mm/s" if speed < self.rt.stop.settle_speed else \
+                    f"timeout {self.rt.stop.timeout:g} s"
+                self._enter_hold(f"controlled stop done ({why})", now)
+
+    def _servo(self, dt: float) -> None:
+        flags = joint_servo_k(self.est.q, self.est.qd, self.q_ref, self.qd_ref, dt, self.P, self.H,
+                              self.servo_state, self.servo_work, self.u)
+        if flags & SERVO_SATURATED:
+            self._count_saturation()
+        if flags & SERVO_NONFINITE:
+            self._fault(FaultCode.LAW_FAULT, "the joint servo produced a non-finite voltage", self.now)
+            self.u[:] = 0.0
+
+    def _count_saturation(self) -> None:
+        self.saturated_cycles += 1
+        u = self.u
+        for i in range(4):
+            if abs(u[i]) >= self.vlim:
+                self.saturated_axis[i] += 1
+
+    # --- status ------------------------------------------------------------------------------------
+    def status(self) -> dict:
+        """The status object (the socket adds ``loop``). SI values plus the display fields in mm."""
+        diag = self.diag
+        run = self.run
+        mode = self.modes.mode
+        on_path = mode in ON_PATH or (mode == Mode.FAULT and run is not None)
+        shown = run if run is not None else self.last_run
+        if not on_path and shown is not None and self.est.started:
+            shown.holder.step(self.est.q, self.est.qd, 0.0)  # dt = 0: evaluate only (a finished run)
+            diag = shown.holder.diag
+            on_path = True
+        return {
+            "mode": mode.name,
+            "since": round(self.modes.since, 6),
+            "faults": [f.as_dict() for f in self.faults],
+            "transversal_error_mm": float(diag[CL.D_DISTANCE]) * 1e3 if on_path else None,
+            "speed_mm_s": float(diag[CL.D_ETA + 1]) * 1e3 if on_path else None,
+            "speed_ref_mm_s": self.speed_ref * 1e3 if on_path else None,
+            "path": None if shown is None else shown.path,
+            "controller": None if shown is None else shown.controller,
+            "xi": [float(x) for x in diag[CL.D_XI : CL.D_XI + 6]],
+            "margin": float(diag[CL.D_MARGIN]),
+            "q": self.est.q.tolist(),
+            "qd": self.est.qd.tolist(),
+            "u": self.u.tolist(),
+            "saturation": {"cycles": self.saturated_cycles, "per_axis": list(self.saturated_axis)},
+            "firmware": self.fw.describe(),
+            "estimator": {"rejected": self.est.rejected, "max_stale_cycles": self.sup.max_stale},
+            "path_check_armed": self.sup.armed,
+            "jog": {**self.jog.describe(), "lease_s": self.jog.lease, "last_lapse": self.last_lapse},
+            "transitions": [t.as_dict() for t in list(self.modes.history)[-8:]],
+            "cycles": self.cycles,
+            "time": round(self.now, 6),
+            "link": dict(self.fw.link.counters),
+        }
+
+    def stale_cycles_allowed(self) -> int:
+        return self.rt.safety.stale_cycles
+
+    def cycles_for(self, seconds: float) -> int:
+        return seconds_to_cycles(seconds, self.period)

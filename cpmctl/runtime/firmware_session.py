@@ -1,0 +1,209 @@
+"""The controller's side of the firmware protocol over one Link: receive and dispatch frames,
+send this cycle's commands, and the start-up handshake. Holds no control math.
+
+Per cycle, :meth:`FirmwareSession.receive` drains every frame waiting on the link (non-blocking),
+decodes it with the protocol's codec (bad frames are counted, never raised), joins ENCODER_A and
+ENCODER_B into one :class:`~firmware_protocol.EncoderCycle` (newest sequence number wins), and
+keeps the latest STATUS. :meth:`send_cycle` sends any pending DEVICE_CMDs first, then the
+VOLTAGE_CMD (the only message that feeds the firmware's watchdog), and a HEARTBEAT at ~10 Hz.
+
+Start-up (:meth:`handshake`): VERSION_REQUEST -> VERSION_ANSWER (a major mismatch is refused),
+WATCHDOG_CONFIG, then 0 V voltage commands at the loop period until the first fresh encoder
+cycle arrives.
+"""
+
+from __future__ import annotations
+
+import time
+
+from cpmctl.errors import BusError, TransportError, TransportTimeout
+from firmware_protocol import (
+    PROTOCOL_VERSION,
+    CommandCode,
+    CountingDecoder,
+    CycleAssembler,
+    DeviceCommand,
+    DeviceState,
+    EncoderA,
+    EncoderB,
+    EncoderCycle,
+    Fault,
+    Heartbeat,
+    Status,
+    VersionAnswer,
+    VersionRequest,
+    VoltageCommand,
+    WatchdogConfig,
+    check_compatible,
+    encode,
+)
+from firmware_protocol.errors import VersionMismatchError
+
+MAX_FRAMES_PER_CYCLE = 64  # a flood of frames must not hold the loop
+CAN_BUS_KINDS = frozenset({"error_frame", "error_passive", "bus_off", "tx_buffer_full"})
+
+
+def fault_names(bits: int) -> list[str]:
+    """Names of the firmware fault bits set in ``bits`` (unknown bits as hex)."""
+    names = [f.name for f in Fault if f.value and bits & f.value and f.name]
+    known = 0
+    for f in Fault:
+        known |= f.value
+    if bits & ~known:
+        names.append(f"0x{bits & ~known:x}")
+    return names
+
+
+class FirmwareSession:
+    """The protocol state the controller keeps about the firmware."""
+
+    def __init__(self, link, heartbeat_every: int = 100):
+        self.link = link
+        self.decoder = CountingDecoder()
+        self.assembler = CycleAssembler()
+        self.seq = 0  # seq of the next VOLTAGE_CMD
+        self.last_sent_seq = -1
+        self.heartbeat_every = max(1, heartbeat_every)
+        self._hb_count = 0
+        self._hb_counter = 0
+        self._pending_cmds: list[CommandCode] = []
+        # what the firmware told us
+        self.status: Status | None = None
+        self.status_time = -1.0
+        self.state = DeviceState.DISABLED  # from the newest encoder cycle or STATUS
+        self.fw_faults = 0
+        self.version: VersionAnswer | None = None
+        self.last_cycle: EncoderCycle | None = None
+        # errors seen this cycle (the controller turns them into faults)
+        self.bus_error: str | None = None
+        self.link_error: str | None = None
+        self.other_messages = 0
+
+    # --- receive ------------------------------------------------------------------------------
+    def receive(self, now: float) -> EncoderCycle | None:
+        """Drain the link; return the newest complete encoder cycle that arrived, if any."""
+        self.bus_error = None
+        self.link_error = None
+        fresh = None
+        link = self.link
+        for _ in range(MAX_FRAMES_PER_CYCLE):
+            try:
+                frame = link.recv(0.0)
+            except BusError as err:
+                kind = getattr(err, "kind", "")
+                if kind in CAN_BUS_KINDS:
+                    self.bus_error = str(err)
+                else:
+                    self.link_error = str(err)
+                break
+            except (TransportError, OSError) as err:
+                self.link_error = str(err)
+                break
+            if frame is None:
+                break
+            msg = self.decoder.decode(frame)
+            if msg is None:
+                continue
+            t = type(msg)
+            if t is EncoderA or t is EncoderB:
+                cyc = self.assembler.feed(msg)
+                if cyc is not None:
+                    fresh = cyc
+                    self.state = cyc.state
+            elif t is Status:
+                self.status = msg
+                self.status_time = now
+                self.fw_faults = int(msg.faults)
+                self.state = msg.state
+            elif t is VersionAnswer:
+                self.version = msg
+            else:
+                self.other_messages += 1
+        if fresh is not None:
+            self.last_cycle = fresh
+        return fresh
+
+    # --- send ---------------------------------------------------------------------------------
+    def command(self, code: CommandCode) -> None:
+        """Queue a DEVICE_CMD for this cycle's transmission (before the voltage command)."""
+        self._pending_cmds.append(code)
+
+    def send_cycle(self, u) -> None:
+        """Send pending DEVICE_CMDs, then VOLTAGE_CMD(seq, u) [V], and a heartbeat when due."""
+        link = self.link
+        try:
+            if self._pending_cmds:
+                for code in self._pending_cmds:
+                    link.send(encode(DeviceCommand(code)))
+                self._pending_cmds.clear()
+            link.send(encode(VoltageCommand(self.seq, (float(u[0]), float(u[1]), float(u[2]), float(u[3])))))
+            self.last_sent_seq = self.seq
+            self.seq = (self.seq + 1) & 0xFF
+            self._hb_count += 1
+            if self._hb_count >= self.heartbeat_every:
+                self._hb_count = 0
+                self._hb_counter = (self._hb_counter + 1) & 0xFF
+                link.send(encode(Heartbeat(self._hb_counter)))
+        except BusError as err:
+            if getattr(err, "kind", "") in CAN_BUS_KINDS:
+                self.bus_error = str(err)
+            else:
+                self.link_error = str(err)
+        except (TransportError, OSError) as err:
+            self.link_error = str(err)
+
+    def send_now(self, msg) -> None:
+        """Send one message outside the cycle (start-up, shutdown)."""
+        self.link.send(encode(msg))
+
+    # --- start-up -----------------------------------------------------------------------------
+    def handshake(self, timeout: float, watchdog_timeout: float, period: float,
+                  clock=time.monotonic, sleep=time.sleep) -> EncoderCycle:
+        """Version check, watchdog configuration, first fresh encoder cycle. Raises TransportError
+        (TransportTimeout when the firmware does not answer) or VersionMismatchError."""
+        t_end = clock() + timeout
+        self.send_now(VersionRequest(*PROTOCOL_VERSION))
+        next_try = clock() + 0.2
+        while self.version is None:
+            self.receive(clock())
+            if self.version is not None:
+                break
+            if clock() > t_end:
+                raise TransportTimeout(f"{self.link.name}: no VERSION_ANSWER from the firmware within {timeout:g} s "
+                                       "(is the device connected and powered?)")
+            if clock() > next_try:
+                self.send_now(VersionRequest(*PROTOCOL_VERSION))
+                next_try = clock() + 0.2
+            sleep(min(0.002, period))
+        v = self.version
+        try:
+            check_compatible(v.protocol_major, v.protocol_minor)
+        except VersionMismatchError as err:
+            raise TransportError(f"{self.link.name}: {err}") from None
+        self.send_now(WatchdogConfig(watchdog_timeout))
+        while True:  # 0 V voltage commands at the loop period until the encoders answer
+            self.send_cycle((0.0, 0.0, 0.0, 0.0))
+            sleep(period)
+            fresh = self.receive(clock())
+            if fresh is not None:
+                return fresh
+            if self.link_error:
+                raise TransportError(self.link_error)
+            if clock() > t_end:
+                raise TransportTimeout(f"{self.link.name}: firmware answered the version request but sent no "
+                                       f"encoder frames within {timeout:g} s")
+
+    # --- for status -------------------------------------------------------------------------------
+    def describe(self) -> dict:
+        st = self.status
+        return {
+            "state": DeviceState(self.state).name,
+            "faults": fault_names(self.fw_faults),
+            "version": None if self.version is None else
+            f"{self.version.protocol_major}.{self.version.protocol_minor} (build {self.version.firmware_build})",
+            "cmd_result": None if st is None else st.cmd_result.name,
+            "stale_cmd_count": None if st is None else st.stale_cmd_count,
+            "rx_error_count": None if st is None else st.rx_error_count,
+            "decoder": dict(self.decoder.counters),
+            "assembler": dict(self.assembler.counters),
+        }
