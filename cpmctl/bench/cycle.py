@@ -1,0 +1,256 @@
+"""Benchmarks of the whole control cycle and of the real-time loop (not tests: measurements).
+
+:func:`run_cycle` -> ``cycle_us_median``, ``cycle_us_p99``: one whole controller cycle
+(``Controller.cycle``: receive and decode this cycle's encoder frames, estimate, supervise, the
+law kernel of the mode, saturate, encode and send the voltage command, fill the record, push it
+into the flight recorder), driven lock-step against the in-process emulator. Only the
+controller's share is timed: the emulator is serviced (plant step, encoder replies) before the
+timer starts, so its pumped link's receive finds the frames already waiting.
+
+:func:`run_realtime` -> ``period_error_us_p99``, ``missed_cycles`` (and ``exec_us_p99``): a
+real-time run of ``cpmctl daemon`` against ``cpmctl emulator --clock realtime`` in ANOTHER
+process over a pty (serial), path following on ``paper-fig3`` for ``seconds``; the numbers are
+the daemon's own loop statistics (its ``status``), which cover the loop from its first cycle.
+
+Either raises :class:`BenchUnavailable` when a part it needs is missing (reported, not fatal).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO_CONFIG = Path(__file__).resolve().parents[2] / "config"
+DEFAULT_CONTROLLER = REPO_CONFIG / "controller.yaml"
+DEFAULT_EMULATOR = REPO_CONFIG / "emulator.yaml"
+PATH_NAME = "paper-fig3"
+
+
+class BenchUnavailable(RuntimeError):
+    """A benchmark part could not run here (a missing module, a process that did not start)."""
+
+
+def _log(msg: str) -> None:
+    print(f"bench: {msg}", file=sys.stderr, flush=True)
+
+
+# --- one whole controller cycle, lock-step ----------------------------------------------------------
+def run_cycle(
+    cycles: int = 5000,
+    warmup: int = 1000,
+    controller_config: str | os.PathLike | None = None,
+    emulator_config: str | os.PathLike | None = None,
+    controller: str = "robust",
+) -> dict:
+    """Median and p99 of one ``Controller.cycle`` [us] over ``cycles`` cycles after ``warmup``."""
+    try:
+        from cpmctl.config.control import load_control
+        from cpmctl.config.controller import load_controller
+        from cpmctl.config.emulator import load_emulator
+        from cpmctl.config.runtime import runtime_sections
+        from cpmctl.emulator.inprocess import InProcessEmulator
+        from cpmctl.runtime.controller import Controller
+        from cpmctl.runtime.recorder import FlightRecorder
+    except ImportError as err:
+        raise BenchUnavailable(f"cycle: {err}") from None
+    ctl_path = str(controller_config or DEFAULT_CONTROLLER)
+    emu_path = str(emulator_config or DEFAULT_EMULATOR)
+    rt = runtime_sections(load_controller(ctl_path))
+    period = rt.loop.period
+    emu = InProcessEmulator(load_emulator(emu_path), period=period)
+    try:
+        link = emu.controller_link()
+        rec = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz)  # in memory: the daemon pushes every cycle
+        ctl = Controller(load_control(ctl_path), rt, link, recorder=rec)
+        ctl.handshake()
+        reply = ctl.request({"cmd": "start", "path": PATH_NAME, "controller": controller})
+        if not reply.get("ok"):
+            raise BenchUnavailable(f"cycle: start refused: {reply.get('error')}")
+        times = np.empty(cycles, dtype=np.int64)
+        clock = time.perf_counter_ns
+        t_sim = emu.time if hasattr(emu, "time") else 0.0
+        for k in range(warmup + cycles):
+            emu.service()  # the plant's share: not timed
+            now = t_sim + k * period
+            t0 = clock()
+            ctl.cycle(now)
+            t1 = clock()
+            if k >= warmup:
+                times[k - warmup] = t1 - t0
+        mode = ctl.modes.mode.name
+    finally:
+        with contextlib.suppress(Exception):
+            emu.close()
+    us = times / 1e3
+    return {
+        "cycle_us_median": round(float(np.median(us)), 2),
+        "cycle_us_p99": round(float(np.percentile(us, 99)), 2),
+        "cycle_count": int(cycles),
+        "cycle_mode": mode,
+        "cycle_controller": controller,
+    }
+
+
+# --- the real-time loop against an emulator process -------------------------------------------------
+def run_realtime(
+    seconds: float = 10.0,
+    controller_config: str | os.PathLike | None = None,
+    emulator_config: str | os.PathLike | None = None,
+    transport: str = "serial",
+    ready_timeout: float = 180.0,
+) -> dict:
+    """Run daemon + emulator processes for ``seconds`` of path following; the daemon's loop stats."""
+    from cpmctl import ipc
+
+    ctl_path = str(controller_config or DEFAULT_CONTROLLER)
+    emu_path = str(emulator_config or DEFAULT_EMULATOR)
+    procs: list[subprocess.Popen] = []
+    with tempfile.TemporaryDirectory(prefix="cpmctl-bench-") as tmp:
+        link, emu_sock, ctl_sock = f"{tmp}/dev", f"{tmp}/emu.sock", f"{tmp}/ctl.sock"
+        notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        notify.bind(f"{tmp}/notify")
+        cli = [sys.executable, "-m", "cpmctl"]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env.pop("NOTIFY_SOCKET", None)
+        try:
+            emu = subprocess.Popen(
+                [
+                    *cli,
+                    "emulator",
+                    "--config",
+                    emu_path,
+                    "--transport",
+                    transport,
+                    "--link",
+                    link,
+                    "--socket",
+                    emu_sock,
+                    "--clock",
+                    "realtime",
+                ],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            procs.append(emu)
+            _wait_for(lambda: os.path.exists(link) and os.path.exists(emu_sock), 60.0, emu, "the emulator")
+            _log(f"emulator up on {transport}; starting the daemon")
+            denv = dict(env, NOTIFY_SOCKET=f"{tmp}/notify")
+            daemon = subprocess.Popen(
+                [*cli, "daemon", "--config", ctl_path, "--transport", transport, "--port", link, "--socket", ctl_sock],
+                env=denv,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            procs.append(daemon)
+            _wait_ready(notify, ready_timeout, daemon)
+            reply = ipc.request(ctl_sock, {"cmd": "start", "path": PATH_NAME, "controller": "robust"})
+            if not reply.get("ok"):
+                raise BenchUnavailable(f"realtime: start refused: {reply.get('error')}")
+            _log(f"daemon READY, path following for {seconds:g} s")
+            before = ipc.request(ctl_sock, {"cmd": "status"})
+            time.sleep(seconds)
+            st = ipc.request(ctl_sock, {"cmd": "status"})
+            with contextlib.suppress(Exception):
+                ipc.request(ctl_sock, {"cmd": "stop"})
+        finally:
+            notify.close()
+            for p in reversed(procs):
+                _terminate(p)
+    loop = st.get("loop", {})
+    missed_before = before.get("loop", {}).get("missed_cycles", 0) or 0
+    return {
+        "period_error_us_p99": loop.get("period_error_us_p99"),
+        "missed_cycles": int(loop.get("missed_cycles", 0) or 0),
+        "missed_cycles_during_run": int(loop.get("missed_cycles", 0) or 0) - int(missed_before),
+        "exec_us_p99": loop.get("exec_us_p99"),
+        "realtime_rate_hz": loop.get("rate_hz"),
+        "realtime_seconds": seconds,
+        "realtime_transport": transport,
+        "realtime_mode_at_end": st.get("mode"),
+    }
+
+
+def _wait_for(ok, timeout: float, proc: subprocess.Popen, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not ok():
+        if proc.poll() is not None:
+            raise BenchUnavailable(f"realtime: {what} exited with {proc.returncode}: {_tail(proc)}")
+        if time.monotonic() > deadline:
+            raise BenchUnavailable(f"realtime: {what} did not come up within {timeout:g} s")
+        time.sleep(0.05)
+
+
+def _wait_ready(notify: socket.socket, timeout: float, proc: subprocess.Popen) -> None:
+    """Play systemd: wait for READY=1 on the notify socket."""
+    deadline = time.monotonic() + timeout
+    notify.settimeout(0.2)
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise BenchUnavailable(f"realtime: the daemon exited with {proc.returncode}: {_tail(proc)}")
+        try:
+            msg = notify.recv(4096).decode(errors="replace")
+        except TimeoutError:
+            continue
+        if "READY=1" in msg.split("\n"):
+            return
+    raise BenchUnavailable(f"realtime: no READY=1 from the daemon within {timeout:g} s")
+
+
+def _tail(proc: subprocess.Popen) -> str:
+    with contextlib.suppress(Exception):
+        _, err = proc.communicate(timeout=2.0)
+        lines = [ln for ln in (err or "").splitlines() if ln.strip()]
+        return lines[-1] if lines else "(no output)"
+    return "(no output)"
+
+
+def _terminate(p: subprocess.Popen) -> None:
+    if p.poll() is None:
+        p.send_signal(signal.SIGTERM)
+        try:
+            p.wait(timeout=15.0)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    with contextlib.suppress(Exception):
+        p.communicate(timeout=1.0)
+
+
+def machine_info() -> dict:
+    """What the numbers depend on."""
+    import platform
+
+    import numba
+
+    info = {
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "machine": platform.machine(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "load_average_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+    }
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                info["cpu_model"] = line.split(":", 1)[1].strip()
+                break
+    return info
+
+
+def to_json(obj: dict) -> str:
+    return json.dumps(obj, sort_keys=False)

@@ -1,0 +1,124 @@
+"""`cpmctl bench [--json] [--quick] [--only law,cycle,realtime] [--seconds S]`: measured speeds.
+
+Prints ONE JSON object (``--json``) merging the law benchmark (:mod:`cpmctl.bench.law`: law_us_median,
+law_numpy_us_median, law_speedup, jit_compile_cold_s, jit_load_warm_s, ...), the whole-cycle
+benchmark (:func:`cpmctl.bench.cycle.run_cycle`: cycle_us_median, cycle_us_p99) and the
+real-time run against an emulator process (:func:`cpmctl.bench.cycle.run_realtime`:
+period_error_us_p99, missed_cycles), plus machine info. Progress goes to stderr.
+
+A part that cannot run here (e.g. no emulator) is reported under ``"unavailable"`` with the
+reason, and its keys are null; the exit status is then 1. This is a benchmark, not a test: the
+goals (cycle_us_median <= 50, period_error_us_p99 <= 100 on an idle machine) are reported under
+``"goals"``, never asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from cpmctl.errors import CommandError
+
+PARTS = ("law", "cycle", "realtime")
+GOALS = {"cycle_us_median": 50.0, "period_error_us_p99": 100.0}
+PART_KEYS = {
+    "law": ("law_us_median", "law_numpy_us_median", "law_speedup", "jit_compile_cold_s", "jit_load_warm_s"),
+    "cycle": ("cycle_us_median", "cycle_us_p99"),
+    "realtime": ("period_error_us_p99", "missed_cycles"),
+}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmark the law, one whole cycle and the real-time loop")
+    p.add_argument("--json", action="store_true", help="print one JSON object (default: a readable table)")
+    p.add_argument("--quick", action="store_true", help="short runs (for a smoke test; numbers are noisier)")
+    p.add_argument(
+        "--only",
+        metavar="PARTS",
+        default=",".join(PARTS),
+        help=f"comma-separated parts to run: {', '.join(PARTS)} (default: all)",
+    )
+    p.add_argument(
+        "--seconds", type=float, default=None, metavar="S", help="length of the real-time run (default 10, --quick 2)"
+    )
+    p.add_argument("--config", metavar="FILE", default=None, help="controller.yaml (default: the repository's)")
+    p.add_argument("--emulator-config", metavar="FILE", default=None, help="emulator.yaml (default: the repository's)")
+    p.add_argument("--transport", choices=("serial", "slcan"), default="serial", help="real-time run's link")
+    p.set_defaults(run=run)
+
+
+def _parts(text: str) -> list[str]:
+    parts = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in parts if t not in PARTS]
+    if bad or not parts:
+        raise CommandError(f"bench --only: unknown part {', '.join(bad) or '(none)'}; choose from {', '.join(PARTS)}")
+    return list(dict.fromkeys(parts))
+
+
+def run(args: argparse.Namespace) -> int:
+    from cpmctl.bench import cycle as cyc
+
+    parts = _parts(args.only)
+    seconds = args.seconds if args.seconds is not None else (2.0 if args.quick else 10.0)
+    if not seconds > 0:
+        raise CommandError(f"bench --seconds must be > 0, got {seconds:g}")
+    result: dict = {}
+    unavailable: dict[str, str] = {}
+    started = time.monotonic()
+    for part in parts:
+        cyc._log(f"{part} ...")
+        t0 = time.monotonic()
+        try:
+            result.update(_run_part(part, args, seconds))
+        except cyc.BenchUnavailable as err:
+            unavailable[part] = str(err)
+        except (ImportError, OSError, RuntimeError, ValueError) as err:  # a broken part: say which and why
+            unavailable[part] = f"{part}: {type(err).__name__}: {err}"
+        if part in unavailable:
+            cyc._log(f"{part} unavailable: {unavailable[part]}")
+            result.update({k: None for k in PART_KEYS[part] if k not in result})
+        else:
+            cyc._log(f"{part} done in {time.monotonic() - t0:.1f} s")
+    result["goals"] = {
+        k: {"goal": v, "met": None if result.get(k) is None else bool(result[k] <= v)}
+        for k, v in GOALS.items()
+        if k in result
+    }
+    result["machine"] = cyc.machine_info()
+    result["quick"] = bool(args.quick)
+    result["bench_seconds"] = round(time.monotonic() - started, 1)
+    if unavailable:
+        result["unavailable"] = unavailable
+    if args.json:
+        print(json.dumps(result))
+    else:
+        _print_table(result)
+    return 1 if unavailable else 0
+
+
+def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
+    from cpmctl.bench import cycle as cyc
+
+    if part == "law":
+        from cpmctl.bench import law
+
+        return law.run(repeats=2000 if args.quick else 20000, config=args.config, jit=True)
+    if part == "cycle":
+        n, warm = (1000, 200) if args.quick else (10000, 1000)
+        return cyc.run_cycle(cycles=n, warmup=warm, controller_config=args.config, emulator_config=args.emulator_config)
+    return cyc.run_realtime(
+        seconds=seconds, controller_config=args.config, emulator_config=args.emulator_config, transport=args.transport
+    )
+
+
+def _print_table(result: dict) -> None:
+    for key, value in result.items():
+        if isinstance(value, dict):
+            print(f"{key}:")
+            for k, v in value.items():
+                print(f"  {k:28s} {v}")
+        else:
+            print(f"{key:30s} {value}")
+    sys.stdout.flush()

@@ -1,0 +1,56 @@
+"""`cpmctl bench`: the JSON it prints has the documented keys and types. No timing is asserted."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from cpmctl.cli import main
+
+NUMBERS = (
+    "law_us_median",
+    "law_numpy_us_median",
+    "law_speedup",
+    "jit_compile_cold_s",
+    "jit_load_warm_s",
+    "cycle_us_median",
+    "cycle_us_p99",
+    "period_error_us_p99",
+)
+NOT_LANDED = ("No module named", "invalid choice")  # a part whose module or subcommand does not exist yet
+
+
+@pytest.mark.slow
+def test_bench_json_quick_reports_every_key():
+    proc = subprocess.run(
+        [sys.executable, "-m", "cpmctl", "bench", "--json", "--quick"], capture_output=True, text=True, timeout=300
+    )
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1, f"stdout must be one JSON object, got {proc.stdout!r}"
+    result = json.loads(lines[0])
+    missing = result.get("unavailable", {})
+    if missing and all(any(s in why for s in NOT_LANDED) for why in missing.values()):
+        pytest.skip(f"bench parts not built yet: {missing}")
+    assert missing == {} and proc.returncode == 0, proc.stderr[-2000:]
+    for key in NUMBERS:
+        assert isinstance(result[key], float) and result[key] > 0, key
+    assert isinstance(result["missed_cycles"], int) and result["missed_cycles"] >= 0
+    assert result["cycle_us_p99"] >= result["cycle_us_median"]
+    assert set(result["goals"]) == {"cycle_us_median", "period_error_us_p99"}
+    m = result["machine"]
+    assert m["cpu_count"] >= 1 and m["python"].count(".") == 2 and m["numba"]
+    assert "bench:" in proc.stderr  # progress on stderr, not stdout
+
+
+def test_bench_rejects_unknown_parts(capsys):
+    assert main(["bench", "--json", "--only", "law,warp"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown part warp" in err and err.count("\n") == 1
+
+
+def test_bench_rejects_a_non_positive_run_length(capsys):
+    assert main(["bench", "--only", "realtime", "--seconds", "0"]) == 2
+    assert "--seconds must be > 0" in capsys.readouterr().err
