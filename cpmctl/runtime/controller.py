@@ -119,6 +119,7 @@ class Controller:
         self.timing = None  # LoopTiming of the real-time loop, if any
         self.last_lapse: dict | None = None
         self.last_run: PreparedRun | None = None
+        self.snapshot = self.status()
 
     # --- start-up --------------------------------------------------------------------------------
     def handshake(self, timeout: float | None = None, **kw) -> None:
@@ -129,6 +130,7 @@ class Controller:
         code = self.est.update(first.seq, first.position)
         if code != EST_OK:
             self._fault(FaultCode.ENCODER_IMPLAUSIBLE, f"first encoder sample: {self.est.describe_rejection()}", 0.0)
+        self.snapshot = self.status()
 
     # --- commands ------------------------------------------------------------------------------
     def request(self, req: dict) -> dict:
@@ -277,6 +279,11 @@ class Controller:
         if self.modes.mode not in (Mode.DISABLED, Mode.FAULT):
             self._go(Mode.DISABLED, reason, now)
         self._zero_and_disable()
+
+    def shutdown_output(self, reason: str, now: float) -> None:
+        """0 V and DISABLE for good (daemon exit), also ending a controlled-stop fault's hold."""
+        self.estop(reason, now)
+        self.fault_zeroed = True
 
     def _zero_and_disable(self) -> None:
         self.u[:] = 0.0

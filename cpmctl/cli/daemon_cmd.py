@@ -1,0 +1,34 @@
+"""`cpmctl daemon --config FILE`: the controller service (see cpmctl.runtime.daemon)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "daemon",
+        help="run the controller service (the real-time loop and the control socket)",
+        description="Run the controller: loop, estimator, supervisor, laws, control socket. Transport, "
+        "device and socket come from the config; the flags override them.",
+    )
+    p.add_argument("--config", required=True, metavar="FILE", help="controller.yaml")
+    p.add_argument("--transport", choices=("serial", "can"), help="override transport.kind")
+    p.add_argument("--port", metavar="DEV", help="serial device or pyserial URL (transport.port)")
+    p.add_argument("--can-interface", metavar="NAME", help="python-can interface, e.g. socketcan, slcan")
+    p.add_argument("--can-channel", metavar="CH", help="python-can channel, e.g. can0, /dev/ttyACM0")
+    p.add_argument("--state-dir", metavar="DIR", help="flight-recorder dumps and telemetry (state_dir)")
+    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cpmctl.runtime.daemon import Daemon, Overrides
+
+    logging.basicConfig(stream=sys.stderr, level=getattr(logging, args.log_level.upper()),
+                        format="%(levelname)s %(name)s: %(message)s")
+    ov = Overrides(transport=args.transport, port=args.port, can_interface=args.can_interface,
+                   can_channel=args.can_channel, socket=args.socket, state_dir=args.state_dir)
+    return Daemon(args.config, ov).run()

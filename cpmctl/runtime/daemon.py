@@ -1,0 +1,259 @@
+"""The controller daemon: start-up in a safe order, the real-time loop, and a controlled shutdown.
+
+Start-up, each step failing with one clear error line (ConfigError -> exit 2, anything about the
+device or the socket -> exit 1), and READY=1 only at the end:
+
+  1. config valid (controller.yaml with every section, and the model it names);
+  2. every numba kernel compiled or loaded from the cache (:mod:`.warmup`);
+  3. transport open; version handshake; firmware watchdog configured; first fresh encoder frame;
+  4. control socket listening (mode 0660), flight recorder and telemetry ready;
+  5. optional SCHED_FIFO / affinity / mlockall (warnings, never fatal);
+  6. READY=1, then the fixed-rate loop. WATCHDOG=1 is sent (at half the WATCHDOG_USEC interval)
+     only while the loop keeps its deadlines; STATUS= tells the mode.
+
+SIGTERM / SIGINT: a controlled stop (path speed ramps to 0 -> HOLD), then 0 V and firmware
+DISABLE, then exit 0. An exception inside a cycle sends 0 V + DISABLE and exits 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import logging
+import os
+import signal
+import sys
+import time
+
+from cpmctl.config.control import load_control
+from cpmctl.config.controller import load_controller
+from cpmctl.config.runtime import RuntimeSections, runtime_sections
+from cpmctl.runtime import rtsched, sdnotify
+from cpmctl.runtime.commands import Command
+from cpmctl.runtime.control_server import ControlServer
+from cpmctl.runtime.controller import Controller
+from cpmctl.runtime.loop import FixedRateLoop
+from cpmctl.runtime.modes import Mode
+from cpmctl.runtime.warmup import warm_up
+from cpmctl.transport.factory import make_link
+from firmware_protocol import CommandCode
+
+log = logging.getLogger("cpmctl.daemon")
+
+SWITCH_INTERVAL = 5e-5  # s: a busy socket thread gives the GIL back to the loop this soon
+EXIT_CYCLES = 3  # cycles of 0 V after DISABLE before the loop ends (the frames get out)
+
+
+@dataclasses.dataclass
+class Overrides:
+    """Command-line overrides of the config (None = keep the config's value)."""
+
+    transport: str | None = None
+    port: str | None = None
+    can_interface: str | None = None
+    can_channel: str | None = None
+    socket: str | None = None
+    state_dir: str | None = None
+
+
+def load_config(path: str, ov: Overrides | None = None) -> tuple[object, RuntimeSections]:
+    """(ControlConfig, RuntimeSections) from controller.yaml with the overrides applied."""
+    control = load_control(path)
+    rt = runtime_sections(load_controller(path))
+    ov = ov or Overrides()
+    t = rt.transport
+    t = dataclasses.replace(
+        t,
+        kind=ov.transport or t.kind,
+        port=ov.port or t.port,
+        can_interface=ov.can_interface or t.can_interface,
+        can_channel=ov.can_channel or t.can_channel,
+    )
+    sock = dataclasses.replace(rt.socket, path=ov.socket) if ov.socket else rt.socket
+    rt = dataclasses.replace(rt, transport=t, socket=sock, state_dir=ov.state_dir or rt.state_dir)
+    return control, rt
+
+
+def describe_transport(t) -> str:
+    if t.kind == "serial":
+        return f"serial {t.port} @ {t.baudrate} baud"
+    return f"CAN {t.can_interface}:{t.can_channel}"
+
+
+class Daemon:
+    def __init__(self, config_path: str, overrides: Overrides | None = None):
+        self.config_path = config_path
+        self.overrides = overrides or Overrides()
+        self.notifier = sdnotify.Notifier()
+        self.link = None
+        self.ctl: Controller | None = None
+        self.server: ControlServer | None = None
+        self.recorder = None
+        self.telemetry = None
+        self.loop: FixedRateLoop | None = None
+        self.rt_report = None
+        self.stop_signal = 0
+        self._phase = 0  # 0 running, 1 controlled stop, 2 disabled, leaving
+        self._phase_until = 0.0
+        self._last_mode_count = -1
+        self.exit_code = 0
+
+    # --- start-up ----------------------------------------------------------------------------------
+    def start(self) -> None:
+        control, rt = load_config(self.config_path, self.overrides)  # 1
+        self.rt = rt
+        self.notifier.status("compiling control kernels")
+        log.info("numba kernels ready in %.2f s", warm_up(control))  # 2
+        self._open_recorder(rt)
+        self.link = make_link(rt.transport, source=self.config_path)  # 3
+        self.link.open()
+        self.ctl = Controller(control, rt, self.link, recorder=self.recorder, telemetry=None)
+        self.notifier.status(f"handshake on {describe_transport(rt.transport)}")
+        self.ctl.handshake()
+        v = self.ctl.fw.version
+        log.info("firmware protocol %d.%d (build %d) on %s", v.protocol_major, v.protocol_minor, v.firmware_build,
+                 describe_transport(rt.transport))
+        self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us)
+        self.ctl.timing = self.loop.timing
+        self.server = ControlServer(self.ctl, rt.socket.path, self.loop.stats, extra=self._extra_status).start()  # 4
+        log.info("control socket %s", rt.socket.path)
+        self._open_telemetry(rt)
+        r = rt.loop.realtime  # 5
+        if r.sched_fifo or r.cpus or r.mlockall:
+            self.rt_report = rtsched.apply(r.sched_fifo, r.priority, r.cpus, r.mlockall, source=self.config_path)
+
+    def _open_recorder(self, rt: RuntimeSections) -> None:
+        if not rt.recorder.enabled:
+            return
+        from cpmctl.runtime.recorder import FlightRecorder
+
+        try:
+            os.makedirs(rt.state_dir, exist_ok=True)
+        except OSError as err:
+            log.warning("flight recorder disabled: cannot create state_dir %s: %s", rt.state_dir, err.strerror)
+            return
+        self.recorder = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz, state_dir=rt.state_dir)
+
+    def _open_telemetry(self, rt: RuntimeSections) -> None:
+        tc = rt.telemetry
+        if not tc.enabled:
+            return
+        from cpmctl.runtime.telemetry import TelemetryWriter, session_paths
+
+        paths = session_paths(tc.directory or os.path.join(rt.state_dir, "telemetry"), tc.formats)
+        self.telemetry = TelemetryWriter(csv_path=paths.get("csv"), mcap_path=paths.get("mcap"),
+                                         queue_size=tc.queue_size, decimation=tc.decimation,
+                                         epoch_offset_s=time.time() - time.monotonic()).start()
+        self.ctl.telemetry = self.telemetry
+        log.info("telemetry: %s", ", ".join(str(p) for p in paths.values()))
+
+    # --- run ------------------------------------------------------------------------------------------
+    def run(self) -> int:
+        try:
+            self.start()
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, self._on_signal)
+            sys.setswitchinterval(SWITCH_INTERVAL)
+            gc.collect()
+            gc.freeze()  # start-up objects never need scanning again
+            wd = sdnotify.watchdog_interval()
+            self.pinger = sdnotify.WatchdogPinger(self.notifier, wd)
+            self.notifier.ready(self._status_line())
+            log.info("ready: %.0f Hz loop%s", self.rt.loop.rate_hz,
+                     f", watchdog pings every {wd / 2:.3f} s" if wd else "")
+            self.loop.run(self._body)
+            return self.exit_code
+        finally:
+            self.shutdown()
+
+    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
+        if self.stop_signal:
+            log.warning("second %s: stopping now", signal.Signals(signum).name)
+            self._phase_until = 0.0  # cut the controlled stop short
+        self.stop_signal = signum
+
+    def _body(self, tm) -> bool:
+        ctl = self.ctl
+        now = tm.deadline_ns * 1e-9
+        try:
+            if self.stop_signal and self._phase == 0:
+                self._begin_stop(now)
+            ctl.cycle(now)
+            if self._phase == 1 and (ctl.modes.mode in (Mode.HOLD, Mode.DISABLED, Mode.FAULT)
+                                     or now >= self._phase_until):
+                ctl.shutdown_output(f"{signal.Signals(self.stop_signal).name}: shutting down", now)
+                self._phase = 2
+                self._phase_until = now + EXIT_CYCLES * self.loop.period
+            elif self._phase == 2 and now >= self._phase_until:
+                log.info("stopped: 0 V, firmware disabled")
+                return False
+        except Exception:  # noqa: BLE001 - a bug in the cycle: 0 V, disable, exit 1
+            log.exception("control cycle failed; sending 0 V and DISABLE")
+            self._emergency()
+            self.exit_code = 1
+            return False
+        healthy = tm.consecutive_misses < max(1, self.rt.loop.max_consecutive_misses // 2)
+        self.pinger.maybe_ping(now, healthy)
+        if ctl.modes.count != self._last_mode_count:
+            self._last_mode_count = ctl.modes.count
+            self.notifier.status(self._status_line())
+        return True
+
+    def _begin_stop(self, now: float) -> None:
+        name = signal.Signals(self.stop_signal).name
+        log.info("%s: controlled stop", name)
+        self.notifier.stopping(f"{name}: controlled stop")
+        ctl = self.ctl
+        ctl.apply(Command("stop"), now)
+        stop = self.rt.stop
+        ramp = abs(ctl.speed_ref) / stop.deceleration if ctl.modes.mode == Mode.STOPPING else 0.0
+        self._phase = 1
+        self._phase_until = now + ramp + stop.timeout
+
+    def _emergency(self) -> None:
+        fw = self.ctl.fw if self.ctl else None
+        if fw is None:
+            return
+        try:
+            fw.command(CommandCode.DISABLE)
+            fw.send_cycle((0.0, 0.0, 0.0, 0.0))
+        except Exception:  # noqa: BLE001
+            log.exception("could not send DISABLE")
+
+    def _status_line(self) -> str:
+        ctl = self.ctl
+        mode = ctl.modes.mode.name
+        if ctl.faults:
+            return f"{mode}: {ctl.faults[0].code.name}: {ctl.faults[0].reason}"
+        run = ctl.run
+        return f"{mode}" + (f" ({run.controller} on {run.path})" if run else "")
+
+    def _extra_status(self) -> dict:
+        wd = getattr(self, "pinger", None)
+        return {"daemon": {
+            "pid": os.getpid(),
+            "config": self.config_path,
+            "transport": describe_transport(self.rt.transport),
+            "socket": self.rt.socket.path,
+            "state_dir": self.rt.state_dir,
+            "recorder": None if self.recorder is None else self.recorder.status(),
+            "telemetry": None if self.telemetry is None else self.telemetry.status(),
+            "realtime": None if self.rt_report is None else self.rt_report.as_dict(),
+            "watchdog": None if wd is None or wd.period is None else
+            {"interval_s": wd.period * 2, "pings": wd.pings, "withheld": wd.withheld},
+        }}
+
+    # --- shutdown -----------------------------------------------------------------------------------
+    def shutdown(self) -> None:
+        if self.server is not None:
+            self.server.close()
+        if self.telemetry is not None:
+            try:
+                self.telemetry.close()
+            except Exception as err:  # noqa: BLE001
+                log.warning("telemetry close: %s", err)
+        if self.recorder is not None:
+            self.recorder.flush(timeout=5.0)
+        if self.link is not None:
+            self.link.close()
+        self.notifier.close()

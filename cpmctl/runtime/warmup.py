@@ -1,0 +1,44 @@
+"""Compile (or load from NUMBA_CACHE_DIR) every numba kernel the control cycle calls, before the
+loop starts and before READY=1: a first call inside the loop would take seconds."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from cpmctl.config.runtime import EstimatorConfig, HoldConfig, JogConfig
+from cpmctl.control import layout as CL
+from cpmctl.control.runner import PathFollower, PidTracker
+from cpmctl.model.layout import MOT_R, mot_index
+from cpmctl.runtime.estimator import S_LEN, estimate_k, pack_estimator
+from cpmctl.runtime.jog import JW_LEN, advance_reference_k, cartesian_joint_rates_k
+from cpmctl.runtime.record import new_record
+from cpmctl.runtime.record_fill import fill_record_k
+from cpmctl.runtime.servo import SERVO_STATE_LEN, SERVO_WORK_LEN, joint_servo_k, pack_servo
+
+
+def warm_up(control) -> float:
+    """Call each kernel once with representative float64 arrays; returns the seconds it took."""
+    t0 = time.monotonic()
+    model = control.model
+    P = model.P
+    q = np.mean(model.joint_limits, axis=1)
+    qd = np.zeros(4)
+    raw = np.array([q[0] * P[mot_index(0, MOT_R)], *model.actuator_extension(q)])
+    S = np.zeros(S_LEN)
+    estimate_k(raw, 1.0, P, pack_estimator(EstimatorConfig(), 1e-3), S, np.zeros(3), np.zeros(3))
+    u = np.zeros(4)
+    joint_servo_k(q, qd, q.copy(), qd.copy(), 1e-3, P, pack_servo(HoldConfig(), model.voltage_limit),
+                  np.zeros(SERVO_STATE_LEN), np.zeros(SERVO_WORK_LEN), u)
+    cartesian_joint_rates_k(q.copy(), np.zeros(3), P, np.asarray(JogConfig().max_joint_velocity), np.zeros(JW_LEN),
+                            np.zeros(4))
+    advance_reference_k(q, q.copy(), np.zeros(4), 1e-3, model.joint_limits[:, 0].copy(),
+                        model.joint_limits[:, 1].copy(), 0.05, True)
+    diag = np.zeros(CL.DIAG_LEN)
+    for name in control.paths:
+        path = control.paths[name]
+        PathFollower(P, path, control.tfl_gains("robust")).step(q, qd, 1e-3)
+        PidTracker(P, path, control.pid_gains()).step(q, qd, 1e-3)
+    fill_record_k(new_record(), 0.0, 0, 0, 0, 0, 0, 0, raw, q, qd, P, diag, u, 0.0, 0.0)
+    return time.monotonic() - t0
