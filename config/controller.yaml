@@ -72,3 +72,78 @@ controllers:
     margin_floor: 1.0e-3     # rcond_1(beta) (PID: of J(q_ref)); ~0.08..0.12 on the paper's circles
     centre_tolerance: 0.005  # m, distance from the circle's axis where pi (19) is undefined
     authority_floor: 0.005   # m/rad, |dl/dq| of an actuator; ~0.055..0.075 on the paper's circles
+
+# =================================================================================================
+# The daemon's sections (schema and every default: cpmctl/config/runtime.py). All optional.
+# =================================================================================================
+loop:
+  rate_hz: 1000.0              # control rate
+  spin_us: 200.0               # sleep until this long before each deadline, then spin to it
+  max_consecutive_misses: 20   # FAULT (LOOP_OVERRUN) after this many consecutive missed cycles
+  realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
+    sched_fifo: false
+    priority: 80
+    cpus: ""                   # e.g. "1": pin the loop thread; "" leaves the affinity alone
+    mlockall: false
+
+estimator:
+  velocity_cutoff_hz: 50.0     # first-order low-pass of the finite difference (2 um / 1 ms = 2 mm/s per count)
+  stroke_tolerance: 0.001      # m: a reading further outside the stroke is implausible
+  max_extension_rate: 0.25     # m/s: a faster change of d_i between samples is implausible
+  max_waist_rate: 3.0          # rad/s (joint)
+
+safety:
+  stale_cycles: 5              # FAULT (ENCODER_STALE) after this many cycles without fresh encoder data
+  joint_limit_tolerance: 0.0   # rad: soft joint limits = cpm.yaml joint_limits widened by this
+  stroke_margin: 0.002         # m: soft stroke limits = the stroke shrunk by this
+  deviation_limit: 0.010       # m: following error on the transversal error at standstill ...
+  deviation_per_speed: 0.05    # s: ... plus this times |speed ref| (15 mm at 100 mm/s); armed once below it
+  approach_timeout: 20.0       # s: the path must come within the bound by then (0 = no limit)
+  singularity_margin_floor: 2.0e-3  # rcond_1(beta); above controllers.singularity.margin_floor
+  enable_timeout: 0.5          # s: the firmware must report ENABLED this soon after ENABLE
+  controlled_stop_time: 0.3    # s: category-1 faults hold the pose this long, then 0 V + DISABLE
+  max_path_speed: 0.2          # m/s: the largest |speed| a start may ask
+  max_bus_errors: 1            # CAN bus errors before FAULT (BUS_ERROR)
+
+hold:                          # joint servo of HOLD / JOG: computed torque on the nominal model
+  natural_frequency: [15.0, 15.0, 15.0, 15.0]   # rad/s per joint
+  damping_ratio: 1.0
+  integral_rate: 2.0           # 1/s (ki = w^2 * this); removes friction / model-error offsets
+  integral_limit: 0.02         # rad: clamp on |integral_rate * int(e) dt|
+
+jog:
+  max_joint_velocity: [0.3, 0.3, 0.3, 0.5]   # rad/s, waist, shoulder, elbow, wrist
+  max_cartesian_velocity: 0.05 # m/s of the wrist point
+  lease: 0.2                   # s: a jog lapses to HOLD unless renewed within this (<= 0.2)
+  max_lead: 0.05               # rad: the jog reference never runs further ahead of the arm
+
+stop:                          # controlled stop (cpmctl stop, SIGTERM)
+  deceleration: 0.25           # m/s^2 along the path
+  settle_speed: 0.003          # m/s: HOLD once the ramp is at 0 and the speed is below this
+  timeout: 3.0                 # s: HOLD anyway this long after the ramp ended
+
+transport:                     # overridable: cpmctl daemon --transport --port --can-interface --can-channel
+  kind: serial                 # serial | can
+  port: /dev/ttyUSB0           # serial device or pyserial URL
+  baudrate: 2000000
+  can_interface: socketcan     # any python-can interface: socketcan, slcan, ...
+  can_channel: can0
+  can_bitrate: 1000000
+  handshake_timeout: 2.0       # s: version answer and first encoder frame
+  watchdog_timeout: 0.05       # s: the firmware's watchdog, set at start-up
+
+socket:
+  path: /run/cpmctl/control.sock   # Unix socket, mode 0660 (systemd RuntimeDirectory=cpmctl); --socket overrides
+
+state_dir: /var/lib/cpmctl     # flight-recorder dumps (flight/) and telemetry (systemd StateDirectory=cpmctl)
+
+telemetry:
+  enabled: false
+  directory: ""                # "" = <state_dir>/telemetry
+  formats: csv                 # csv and/or mcap (mcap needs the optional package)
+  decimation: 1
+  queue_size: 4096
+
+recorder:                      # flight recorder, dumped on every fault
+  enabled: true
+  seconds: 5.0
