@@ -25,15 +25,17 @@ from .errors import LinkOpenError
 class CanLink(Link):
     """``can.Bus(interface=interface, channel=channel, bitrate=bitrate, **bus_kwargs)``.
 
-    ``send_timeout``: how long ``send`` may wait for room in the transmit queue. For slcan it
-    becomes pyserial's write timeout, which pyserial also applies to a write that completed
-    after a thread switch, so keep it well above ``sys.getswitchinterval()`` (5 ms).
+    ``send_timeout``: how long ``send`` may wait for room in the transmit queue before it
+    raises ``tx_buffer_full``. The wait happens only when the queue is full (a broken bus).
+    For slcan it becomes pyserial's write timeout, which pyserial also applies to a write that
+    completed while the process was descheduled; stalls of 50-70 ms were seen on a loaded
+    2-core machine, hence the 0.2 s default.
     Interface-specific options go in ``bus_kwargs`` (for slcan e.g. ``sleep_after_open=0``,
     ``tty_baudrate``; for socketcan e.g. ``fd=False``).
     """
 
     def __init__(self, interface: str, channel: str, bitrate: int | None = None, *,
-                 send_timeout: float = 0.05, **bus_kwargs):
+                 send_timeout: float = 0.2, **bus_kwargs):
         super().__init__(f"can:{interface}:{channel}")
         self.interface = interface
         self.channel = channel

@@ -4,6 +4,7 @@ path such as /dev/ttyUSB0, a pty path, ``loop://``, ``socket://host:port``, ``sp
 
 from __future__ import annotations
 
+import os
 import select
 import time
 
@@ -75,6 +76,9 @@ class SerialLink(FramedStreamLink):
             raise self._bus_error("rx_error", f"read failed: {err}") from err
 
     def _write_bytes(self, data: bytes) -> None:
+        if self._fd is not None:
+            self._write_fd(data)
+            return
         try:
             self._port.write(data)
         except serial.SerialTimeoutException as err:
@@ -82,3 +86,25 @@ class SerialLink(FramedStreamLink):
                                                     f"{self.write_timeout:g} s") from err
         except (serial.SerialException, OSError) as err:
             raise self._bus_error("tx_error", f"write failed: {err}") from err
+
+    def _write_fd(self, data: bytes) -> None:
+        # Straight to the (non-blocking) descriptor: pyserial's own write raises a timeout
+        # even for a completed write when the thread was descheduled past write_timeout.
+        view = memoryview(data)
+        deadline = None
+        while view:
+            try:
+                n = os.write(self._fd, view)
+            except BlockingIOError:
+                n = 0
+            except OSError as err:
+                raise self._bus_error("tx_error", f"write failed: {err}") from err
+            view = view[n:]
+            if not view:
+                return
+            if deadline is None:
+                deadline = time.monotonic() + self.write_timeout
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0 or not select.select([], [self._fd], [], remaining)[1]:
+                raise self._bus_error("tx_buffer_full", f"{len(view)} of {len(data)} bytes not "
+                                                        f"written within {self.write_timeout:g} s")
