@@ -106,9 +106,9 @@ safety:
   max_bus_errors: 1            # CAN bus errors before FAULT (BUS_ERROR)
 
 hold:                          # joint servo of HOLD / JOG: computed torque on the nominal model
-  natural_frequency: [15.0, 15.0, 15.0, 15.0]   # rad/s per joint
+  natural_frequency: [20.0, 20.0, 20.0, 20.0]   # rad/s per joint
   damping_ratio: 1.0
-  integral_rate: 2.0           # 1/s (ki = w^2 * this); removes friction / model-error offsets
+  integral_rate: 4.0           # 1/s (ki = w^2 * this); removes friction / model-error offsets
   integral_limit: 0.02         # rad: clamp on |integral_rate * int(e) dt|
 
 jog:

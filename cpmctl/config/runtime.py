@@ -135,11 +135,11 @@ class HoldConfig:
     """Joint-space servo of HOLD and JOG: u = A^-1 (M (kp e + kd e' + ki int e) + C~ q' + G)."""
 
     natural_frequency: tuple[float, ...] = param(
-        unit="rad/s", shape=(4,), default=(15.0, 15.0, 15.0, 15.0), rule=each(gt(0.0))
+        unit="rad/s", shape=(4,), default=(20.0, 20.0, 20.0, 20.0), rule=each(gt(0.0))
     )
     damping_ratio: float = param(default=1.0, rule=gt(0.0))
     integral_rate: float = param(
-        unit="1/s", default=2.0, rule=ge(0.0), doc="ki = omega^2 * integral_rate (0 = PD only)"
+        unit="1/s", default=4.0, rule=ge(0.0), doc="ki = omega^2 * integral_rate (0 = PD only)"
     )
     integral_limit: float = param(
         unit="rad", default=0.02, rule=ge(0.0), doc="|integral_rate * int e dt| <= this"

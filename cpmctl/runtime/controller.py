@@ -42,6 +42,7 @@ from cpmctl.runtime.servo import (
     SERVO_SATURATED,
     SERVO_STATE_LEN,
     SERVO_WORK_LEN,
+    bumpless_integral_k,
     joint_servo_k,
     pack_servo,
 )
@@ -232,12 +233,21 @@ class Controller:
                 self.run = None
 
     def _enter_hold(self, reason: str, now: float, from_ref: bool = False) -> None:
-        """HOLD at the current reference (after JOG) or the measured pose."""
+        """HOLD at the current reference (after JOG) or the measured pose (bumpless after a law)."""
         if not from_ref:
-            self.q_ref[:] = self.est.q
-            self.servo_state[:] = 0.0
+            self._servo_takes_over(self.modes.mode)
         self.qd_ref[:] = 0.0
         self._go(Mode.HOLD, reason, now)
+
+    def _servo_takes_over(self, previous: Mode) -> None:
+        """The servo holds the measured pose. After a path law it starts with the effort that law
+        last applied (bumpless transfer); after HOLD/JOG it keeps its integral; else from zero."""
+        self.q_ref[:] = self.est.q
+        self.qd_ref[:] = 0.0
+        if previous in ON_PATH and self.est.started:
+            bumpless_integral_k(self.est.q, self.est.qd, self.u, self.P, self.H, self.servo_state, self.servo_work)
+        elif previous not in (Mode.HOLD, Mode.JOG):
+            self.servo_state[:] = 0.0
 
     def _start(self, run: PreparedRun | None, now: float) -> dict:
         assert run is not None
@@ -320,11 +330,10 @@ class Controller:
                 self._zero_and_disable()
                 self.fault_zeroed = True
             return
-        was_active = self.modes.mode in ACTIVE
+        previous = self.modes.mode
         self._go(Mode.FAULT, f"{code.name}: {reason}", now)
-        if rec.controlled_stop and was_active:
-            self.q_ref[:] = self.est.q
-            self.qd_ref[:] = 0.0
+        if rec.controlled_stop and previous in ACTIVE:
+            self._servo_takes_over(previous)
             self.fault_zero_at = now + self.rt.safety.controlled_stop_time
             self.fault_zeroed = False
         else:

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from cpmctl.config.runtime import HoldConfig
+from cpmctl.control.linalg import lu_factor_k, lu_solve_k
 from cpmctl.model.dynamics import combined_model_k
 
 # --- gains H ------------------------------------------------------------------------------------
@@ -39,7 +40,11 @@ SW_A = 20
 SW_DD = 36
 SW_G = 100
 SW_ACT = 104
-SERVO_WORK_LEN = 113
+SW_LU = 113  # (4,4) LU factors of M (bumpless transfer)
+SW_PIV = 129
+SW_RHS = 133
+SW_X = 137
+SERVO_WORK_LEN = 141
 
 SERVO_SATURATED = 1  # some |u_i| was clipped
 SERVO_NONFINITE = 2  # a non-finite value: u = 0
@@ -94,6 +99,41 @@ def joint_servo_k(q, qd, q_ref, qd_ref, dt, P, H, state, work, u_out):
     for i in range(4):
         u_out[i] = work[SW_G + i]
     return flags
+
+
+@njit(cache=True)
+def bumpless_integral_k(q, qd, u_last, P, H, state, work):
+    """Set the integral so that, at zero error, the servo outputs ``u_last`` (bumpless transfer).
+
+    At e = e' = 0 the servo gives A u = M ki I + C~ q' + G, so I = M^-1 (A u_last - C~ q' - G) / ki,
+    clamped to the integral limit. Used when HOLD takes over from the path law, so the joint
+    servo starts with the effort that was holding the arm (against friction and model error)."""
+    M = work[SW_M : SW_M + 16].reshape((4, 4))
+    bias = work[SW_BIAS : SW_BIAS + 4]
+    A = work[SW_A : SW_A + 16].reshape((4, 4))
+    dD = work[SW_DD : SW_DD + 64].reshape((4, 4, 4))
+    combined_model_k(q, qd, P, M, bias, A, dD, work[SW_G : SW_G + 4], work[SW_ACT : SW_ACT + 9].reshape((3, 3)))
+    lu = work[SW_LU : SW_LU + 16].reshape((4, 4))
+    piv = work[SW_PIV : SW_PIV + 4]
+    rhs = work[SW_RHS : SW_RHS + 4]
+    acc = work[SW_X : SW_X + 4]
+    for i in range(4):
+        rhs[i] = A[i, i] * u_last[i] - bias[i]
+        for j in range(4):
+            lu[i, j] = M[i, j]
+    if not lu_factor_k(lu, piv, 4):
+        for i in range(4):
+            state[i] = 0.0
+        return
+    lu_solve_k(lu, piv, rhs, acc, 4)
+    for i in range(4):
+        ki = H[H_KI + i]
+        if ki > 0.0 and math.isfinite(acc[i]):
+            lim = H[H_ILIM + i] / ki
+            s = acc[i] / ki
+            state[i] = lim if s > lim else (-lim if s < -lim else s)
+        else:
+            state[i] = 0.0
 
 
 def pack_servo(cfg: HoldConfig, voltage_limit: float) -> np.ndarray:
