@@ -19,6 +19,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", metavar="DEV", help="serial device or pyserial URL (transport.port)")
     p.add_argument("--can-interface", metavar="NAME", help="python-can interface, e.g. socketcan, slcan")
     p.add_argument("--can-channel", metavar="CH", help="python-can channel, e.g. can0, /dev/ttyACM0")
+    p.add_argument("--socket", dest="daemon_socket", metavar="PATH",
+                   help="control socket path (socket.path; same as the global --socket)")
     p.add_argument("--state-dir", metavar="DIR", help="flight-recorder dumps and telemetry (state_dir)")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     p.set_defaults(run=run)
@@ -30,5 +32,5 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(stream=sys.stderr, level=getattr(logging, args.log_level.upper()),
                         format="%(levelname)s %(name)s: %(message)s")
     ov = Overrides(transport=args.transport, port=args.port, can_interface=args.can_interface,
-                   can_channel=args.can_channel, socket=args.socket, state_dir=args.state_dir)
+                   can_channel=args.can_channel, socket=args.daemon_socket or args.socket, state_dir=args.state_dir)
     return Daemon(args.config, ov).run()
