@@ -159,6 +159,49 @@ class SlcanAdapterOnThread:
         self.link.close()
 
 
+# --- a peer that stops reading: typed errors, no hang, no silent loss --------------------------
+def _flood(link, limit=200_000):
+    """Send heartbeats until the link refuses one; return (frames sent, the error)."""
+    for n in range(limit):
+        try:
+            link.send(_hb(n % 256))
+        except LinkBusError as err:
+            return n, err
+    raise AssertionError(f"{link.name}: {limit} frames went into a peer that does not read")
+
+
+@pytest.mark.parametrize("kind", ["serial", "slcan"])
+def test_device_to_a_host_that_stops_reading(kind):
+    host, device = open_link_pair(kind)
+    with host, device:
+        device.write_timeout = 0.02
+        sent, err = _flood(device)
+        assert err.kind == "tx_buffer_full" and device.counters["tx_buffer_full"] == 1
+        got = _receive_all(host, 0.3)
+        expected = [_hb(n % 256) for n in range(sent)]
+        # Everything accepted arrived in order. The refused frame may be half on the wire: it is
+        # then dropped by the receiver, or (slcan, cut just before its CR) arrives complete.
+        assert got in (expected, expected + [_hb(sent % 256)])
+        device.send(_hb(1))
+        assert host.recv(1.0) == _hb(1)  # the line recovered
+        assert host.recv(0.1) is None
+
+
+@pytest.mark.parametrize("kind", ["serial", "slcan"])
+def test_host_to_a_device_that_stops_reading(kind):
+    host, device = open_link_pair(kind)
+    with host, device:
+        if kind == "serial":
+            host.write_timeout = 0.02
+        else:
+            host.send_timeout = 0.02
+        sent, err = _flood(host)
+        assert err.kind == "tx_buffer_full" and host.counters["tx_buffer_full"] == 1
+        got = _receive_all(device, 0.3)
+        expected = [_hb(n % 256) for n in range(sent)]
+        assert got[:sent] == expected and len(got) <= sent + 1
+
+
 # --- CAN: error frames, foreign frames (virtual bus) ------------------------------------------
 def test_can_error_frames_raise_typed_counted_errors_and_the_link_recovers():
     host, device = open_link_pair("virtual")
@@ -281,3 +324,20 @@ def test_opening_a_missing_device_names_it(make, needle):
     assert needle in err.value.target
     assert isinstance(err.value, TransportError) and isinstance(err.value, OSError)
     assert not link.is_open and link not in Link.open_links()
+
+
+@pytest.mark.parametrize("error_class,data,kind,detail", [
+    (0x040, bytes(8), "bus_off", "bus-off"),
+    (0x004, bytes([0, 0x10, 0, 0, 0, 0, 0, 0]), "error_passive", "controller, rx error-passive"),
+    (0x004, bytes([0, 0x08, 0, 0, 0, 0, 0, 0]), "error_frame", "controller, tx warning"),
+    (0x004 | 0x040, bytes([0, 0x20, 0, 0, 0, 0, 0, 0]), "bus_off",
+     "controller, bus-off, tx error-passive"),
+    (0x020, bytes(8), "error_frame", "no ack"),
+    (0x008 | 0x080, bytes(8), "error_frame", "protocol violation, bus error"),
+    (0x100, bytes(8), "error_frame", "controller restarted"),
+    (0x000, b"", "error_frame", "error class 0x0"),
+])
+def test_error_frame_classification_follows_linux_can_error_h(error_class, data, kind, detail):
+    from cpmctl.transport.can_errors import classify_error_frame
+
+    assert classify_error_frame(error_class, data) == (kind, detail)

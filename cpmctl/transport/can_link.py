@@ -14,6 +14,7 @@ import errno
 import time
 
 import can
+import serial
 
 from firmware_protocol import Frame
 
@@ -68,7 +69,10 @@ class CanLink(Link):
             self._bus.send(msg, timeout=self.send_timeout)
         except can.CanError as err:
             code = getattr(err, "error_code", None)
-            if code == errno.ENOBUFS or "buffer full" in str(err).lower():
+            # socketcan: ENOBUFS, or "Transmit buffer full" after send_timeout; slcan: the
+            # serial write to the adapter timed out
+            if (code == errno.ENOBUFS or "buffer full" in str(err).lower()
+                    or isinstance(err.__cause__, (serial.SerialTimeoutException, TimeoutError))):
                 raise self._bus_error("tx_buffer_full", f"transmit queue full: {err}") from err
             raise self._bus_error("tx_error", f"send failed: {err}") from err
         except OSError as err:

@@ -3,16 +3,15 @@
 Used by :class:`PtyLink` (serial protocol) and :class:`SlcanPtyAdapter` (an slcan adapter):
 the peer opens ``slave_path`` like any serial device. The slave is put in raw mode at once
 (no echo, no line editing) and kept open here, so the master never sees a hang-up while the
-peer reconnects. Writes that the pty cannot take yet wait in a bounded buffer.
+peer reconnects. Writes wait a bounded time for room; nothing is buffered here.
 """
 
 from __future__ import annotations
 
 import os
 import select
+import time
 import tty
-
-OUT_BUFFER_LIMIT = 1 << 16  # bytes waiting for a peer that does not read
 
 
 class PtyEnd:
@@ -30,7 +29,6 @@ class PtyEnd:
             raise
         self._master = master
         self._slave = slave
-        self._out = bytearray()
 
     def fileno(self) -> int:
         return self._master
@@ -44,9 +42,7 @@ class PtyEnd:
         self._master = self._slave = -1
 
     def read(self, timeout: float | None) -> bytes:
-        """Bytes available within ``timeout`` (b"" if none). Also pushes pending output."""
-        if self._out:
-            self.flush()
+        """Bytes available within ``timeout`` (b"" if none)."""
         ready, _, _ = select.select([self._master], [], [], timeout)
         if not ready:
             return b""
@@ -55,25 +51,23 @@ class PtyEnd:
         except BlockingIOError:
             return b""
 
-    def write(self, data: bytes) -> bool:
-        """Queue ``data`` and push what the pty takes. False if the peer has stopped reading
-        and the buffer limit is reached (then nothing of ``data`` is queued)."""
-        if len(self._out) + len(data) > OUT_BUFFER_LIMIT:
-            self.flush()
-            if len(self._out) + len(data) > OUT_BUFFER_LIMIT:
-                return False
-        self._out += data
-        self.flush()
-        return True
-
-    def flush(self) -> None:
-        while self._out:
+    def write(self, data: bytes, timeout: float) -> int:
+        """Write ``data``, waiting up to ``timeout`` for room. Returns the number of bytes NOT
+        written (0: all written). A peer that stops reading fills the pty (~20 KB on Linux);
+        then the write gives up rather than block the caller's loop."""
+        view = memoryview(data)
+        deadline = None
+        while view:
             try:
-                n = os.write(self._master, self._out)
+                n = os.write(self._master, view)
             except BlockingIOError:
-                return
-            del self._out[:n]
-
-    @property
-    def pending_output(self) -> int:
-        return len(self._out)
+                n = 0
+            view = view[n:]
+            if not view:
+                break
+            if deadline is None:
+                deadline = time.monotonic() + timeout
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0 or not select.select([], [self._master], [], remaining)[1]:
+                break
+        return len(view)

@@ -12,10 +12,12 @@ from .pty_end import PtyEnd
 
 
 class PtyLink(FramedStreamLink):
-    """Frames over the master side of a pty. ``slave_path`` is valid once open."""
+    """Frames over the master side of a pty. ``slave_path`` is valid once open.
+    ``write_timeout``: how long a send may wait for a peer that does not read."""
 
-    def __init__(self) -> None:
+    def __init__(self, write_timeout: float = 0.05) -> None:
         super().__init__("pty:(not open)")
+        self.write_timeout = write_timeout
         self._pty: PtyEnd | None = None
         self.slave_path: str | None = None
 
@@ -38,7 +40,7 @@ class PtyLink(FramedStreamLink):
         SIL tests (line noise, truncated or corrupted frames)."""
         if not self.is_open:
             raise LinkClosedError(self.name, "inject bytes")
-        self._pty.write(bytes(data))
+        self._pty.write(bytes(data), self.write_timeout)
 
     def _read_bytes(self, timeout: float | None) -> bytes:
         try:
@@ -48,8 +50,9 @@ class PtyLink(FramedStreamLink):
 
     def _write_bytes(self, data: bytes) -> None:
         try:
-            ok = self._pty.write(data)
+            left = self._pty.write(data, self.write_timeout)
         except OSError as err:
             raise self._bus_error("tx_error", f"write failed: {err}") from err
-        if not ok:
-            raise self._bus_error("tx_buffer_full", "the peer is not reading; frame dropped")
+        if left:
+            raise self._bus_error("tx_buffer_full", f"the peer is not reading: {left} of "
+                                                    f"{len(data)} bytes not written")

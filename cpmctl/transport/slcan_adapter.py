@@ -157,13 +157,16 @@ class SlcanPtyAdapter(Link):
     (and answers its commands on the way); ``send(frame)`` delivers a bus frame to the host.
     The owner must keep calling ``recv`` so that commands (such as V) get answered."""
 
-    def __init__(self, version: str = "1013", serial_number: str = "CPM1"):
+    def __init__(self, version: str = "1013", serial_number: str = "CPM1",
+                 write_timeout: float = 0.05):
         super().__init__("slcan-adapter:(not open)")
+        self.write_timeout = write_timeout
         self._version = version
         self._serial_number = serial_number
         self.core = SlcanAdapterCore(version, serial_number)
         self._pty: PtyEnd | None = None
         self._ready: deque[Frame] = deque()
+        self._torn = False
         self.slave_path: str | None = None
 
     @property
@@ -192,7 +195,7 @@ class SlcanPtyAdapter(Link):
         SIL tests (line noise, truncated or corrupted frames)."""
         if not self.is_open:
             raise LinkClosedError(self.name, "inject bytes")
-        self._pty.write(bytes(data))
+        self._pty.write(bytes(data), self.write_timeout)
 
     def _send_impl(self, frame: Frame) -> None:
         line = self.core.deliver(frame)
@@ -221,9 +224,16 @@ class SlcanPtyAdapter(Link):
                 return None
 
     def _write(self, data: bytes) -> None:
+        if self._torn:
+            # end the line a failed write left half-sent, so the host does not glue the next
+            # line onto it (python-can then drops or counts the stub)
+            data = b"\r" + data
+            self._torn = False
         try:
-            ok = self._pty.write(data)
+            left = self._pty.write(data, self.write_timeout)
         except OSError as err:
             raise self._bus_error("tx_error", f"write failed: {err}") from err
-        if not ok:
-            raise self._bus_error("tx_buffer_full", "the host is not reading; frame dropped")
+        if left:
+            self._torn = left < len(data)
+            raise self._bus_error("tx_buffer_full", f"the host is not reading: {left} of "
+                                                    f"{len(data)} bytes not written")
