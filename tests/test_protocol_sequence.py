@@ -140,3 +140,17 @@ def test_bus_load_at_1khz_is_the_spec_figure():
     assert can_bus_load(1000.0, 1e6, worst_case_stuffing=False) == pytest.approx(
         (3 * 111 * 1000 + 111 * 10 + 55 * 10) / 1e6)
     assert serial_frame_bytes(8) == 15 and serial_frame_bytes(0) == 7
+
+
+def test_spec_states_the_computed_bus_load():
+    from pathlib import Path
+
+    spec = (Path(fp_path()) / "SPEC.md").read_text()
+    assert f"= {can_bus_load() * 100:.1f} %" in spec  # 40.7 %
+    assert f"{can_bus_load(worst_case_stuffing=False) * 100:.1f} % without stuffing" in spec
+
+
+def fp_path():
+    import firmware_protocol
+
+    return firmware_protocol.__path__[0]

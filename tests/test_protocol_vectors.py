@@ -231,3 +231,13 @@ def test_version_check_refuses_another_major():
                        match=r"firmware speaks 2\.0, this side speaks 1\.0"):
         fp.check_compatible(2, 0)
     assert issubclass(fp.VersionMismatchError, ValueError)
+
+
+def test_firmware_protocol_does_not_import_cpmctl():
+    import subprocess
+    import sys
+
+    code = ("import sys, firmware_protocol, firmware_protocol.dbc, firmware_protocol.busload; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('cpmctl', 'can', 'serial')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
