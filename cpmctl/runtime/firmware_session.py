@@ -7,9 +7,10 @@ ENCODER_B into one :class:`~firmware_protocol.EncoderCycle` (newest sequence num
 keeps the latest STATUS. :meth:`send_cycle` sends any pending DEVICE_CMDs first, then the
 VOLTAGE_CMD (the only message that feeds the firmware's watchdog), and a HEARTBEAT at ~10 Hz.
 
-Start-up (:meth:`handshake`): VERSION_REQUEST -> VERSION_ANSWER (a major mismatch is refused),
-WATCHDOG_CONFIG, then 0 V voltage commands at the loop period until the first fresh encoder
-cycle arrives.
+Start-up (:meth:`handshake`, SPEC.md section 10): VERSION_REQUEST -> VERSION_ANSWER (a major
+mismatch is refused), DISABLE (which also resets the firmware's sequence tracker, so a restarted
+host's seq 0 is not taken for a stale one), WATCHDOG_CONFIG, then 0 V voltage commands at the
+loop period until the first fresh encoder cycle arrives.
 """
 
 from __future__ import annotations
@@ -180,6 +181,7 @@ class FirmwareSession:
             check_compatible(v.protocol_major, v.protocol_minor)
         except VersionMismatchError as err:
             raise TransportError(f"{self.link.name}: {err}") from None
+        self.send_now(DeviceCommand(CommandCode.DISABLE))  # SPEC 10.2: also resets the fw's seq tracker
         self.send_now(WatchdogConfig(watchdog_timeout))
         while True:  # 0 V voltage commands at the loop period until the encoders answer
             self.send_cycle((0.0, 0.0, 0.0, 0.0))
