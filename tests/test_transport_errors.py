@@ -248,6 +248,19 @@ def test_can_bus_error_messages_name_link_kind_and_detail():
             host.recv(1.0)
 
 
+def test_send_error_frame_injects_bus_events_for_the_peer():
+    host, device = open_link_pair("virtual")
+    with host, device:
+        device.send_error_frame(CAN_ERR_BUSOFF)
+        device.send_error_frame(CAN_ERR_CRTL, bytes([0, 0x10, 0, 0, 0, 0, 0, 0]))
+        with pytest.raises(LinkBusError, match="bus off"):
+            host.recv(1.0)
+        with pytest.raises(LinkBusError, match="error passive: controller, rx error-passive"):
+            host.recv(1.0)
+        assert device.counters["tx_error_frames"] == 2 and device.counters["tx_frames"] == 0
+        assert (host.counters["bus_off"], host.counters["error_passive"]) == (1, 1)
+
+
 class _FakeBus:
     """Stands in for a python-can bus whose driver fails the way real ones do."""
 

@@ -20,7 +20,7 @@ from firmware_protocol import Frame
 
 from .base import Link
 from .can_errors import classify_error_frame
-from .errors import LinkOpenError
+from .errors import LinkClosedError, LinkOpenError
 
 
 class CanLink(Link):
@@ -78,6 +78,20 @@ class CanLink(Link):
         except OSError as err:
             kind = "tx_buffer_full" if err.errno == errno.ENOBUFS else "tx_error"
             raise self._bus_error(kind, f"send failed: {err}") from err
+
+    def send_error_frame(self, error_class: int, data: bytes = bytes(8)) -> None:
+        """Put a SocketCAN-style error frame (class bits as in ``can_errors``) on the bus, for
+        fault injection in SIL runs: python-can's virtual bus hands it to the other nodes,
+        whose CanLink raises the matching LinkBusError. Counted as ``tx_error_frames``."""
+        if not self.is_open:
+            raise LinkClosedError(self.name, "send an error frame")
+        msg = can.Message(arbitration_id=error_class, data=bytes(data), is_error_frame=True,
+                          is_extended_id=False, check=False)
+        try:
+            self._bus.send(msg, timeout=self.send_timeout)
+        except (can.CanError, OSError) as err:
+            raise self._bus_error("tx_error", f"send failed: {err}") from err
+        self._count("tx_error_frames")
 
     def _recv_impl(self, timeout: float | None) -> Frame | None:
         deadline = None if timeout is None else time.monotonic() + timeout
