@@ -35,7 +35,7 @@ from cpmctl.runtime.estimator import EST_NOT_NEWER, EST_OK, S_RAW, Estimator
 from cpmctl.runtime.firmware_session import FirmwareSession, fault_names
 from cpmctl.runtime.jog import Jog
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode, ModeMachine
-from cpmctl.runtime.record import new_record
+from cpmctl.runtime.record import R_Y, new_record
 from cpmctl.runtime.record_fill import fill_record_k
 from cpmctl.runtime.servo import (
     SERVO_NONFINITE,
@@ -113,7 +113,9 @@ class Controller:
         # commands from other threads, and the status they read
         self.inbox: queue.SimpleQueue[_Pending] = queue.SimpleQueue()
         self.snapshot: dict = {}
-        self.publish_every = max(1, int(round(rt.loop.rate_hz / 50)))
+        # ~10 Hz (a status build is ~20 us: rarer than 1 % of cycles keeps it out of the p99),
+        # and after every posted command
+        self.publish_every = max(1, int(round(rt.loop.rate_hz / 10)))
         self.cycles = 0
         self.now = 0.0
         self._last_now: float | None = None
@@ -165,6 +167,7 @@ class Controller:
             except Exception as err:  # noqa: BLE001 - never let a command kill the loop
                 log.exception("command %s failed", p.command.name)
                 p.reply = {"ok": False, "error": f"{p.command.name}: internal error: {err}", "kind": "refused"}
+            self.snapshot = self.status()  # before the reply: a status right after it shows the effect
             p.event.set()
 
     def apply(self, cmd: Command, now: float) -> dict:
@@ -555,11 +558,13 @@ class Controller:
             "speed_ref_mm_s": self.speed_ref * 1e3 if on_path else None,
             "path": None if shown is None else shown.path,
             "controller": None if shown is None else shown.controller,
+            "arc_m": float(diag[CL.D_ETA]) if on_path else None,
             "xi": [float(x) for x in diag[CL.D_XI : CL.D_XI + 6]],
             "margin": float(diag[CL.D_MARGIN]),
             "q": self.est.q.tolist(),
             "qd": self.est.qd.tolist(),
             "u": self.u.tolist(),
+            "wrist_mm": [float(v) * 1e3 for v in self.rec[R_Y : R_Y + 3]],
             "saturation": {"cycles": self.saturated_cycles, "per_axis": list(self.saturated_axis)},
             "firmware": self.fw.describe(),
             "estimator": {"rejected": self.est.rejected, "max_stale_cycles": self.sup.max_stale},
