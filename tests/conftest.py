@@ -34,3 +34,16 @@ def clean_env(monkeypatch):
     for var in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID"):
         monkeypatch.delenv(var, raising=False)
     return os.environ
+
+
+@pytest.fixture()
+def no_leaked_links():
+    """Fail a test that leaves a transport link open (as python-can's own test suite does for buses)."""
+    from cpmctl.transport import Link
+
+    before = set(map(id, Link.open_links()))
+    yield
+    leaked = [link for link in Link.open_links() if id(link) not in before]
+    for link in leaked:
+        link.close()
+    assert not leaked, f"test left links open: {leaked}"

@@ -17,15 +17,7 @@ from cpmctl.transport.can_errors import CAN_ERR_BUSOFF, CAN_ERR_CRTL, CAN_ERR_PR
 from firmware_protocol import Frame
 from firmware_protocol.framing import encode_serial_frame
 
-
-@pytest.fixture(autouse=True)
-def no_leaked_links():
-    before = set(map(id, Link.open_links()))
-    yield
-    leaked = [link for link in Link.open_links() if id(link) not in before]
-    for link in leaked:
-        link.close()
-    assert not leaked, f"test left links open: {leaked}"
+pytestmark = pytest.mark.usefixtures("no_leaked_links")
 
 
 def _hb(n: int) -> Frame:

@@ -6,17 +6,9 @@ import pytest
 
 import firmware_protocol as fp
 from cpmctl.errors import ConfigError
-from cpmctl.transport import CanLink, Link, SerialLink, SlcanPtyAdapter, make_link
+from cpmctl.transport import CanLink, SerialLink, SlcanPtyAdapter, make_link
 
-
-@pytest.fixture(autouse=True)
-def no_leaked_links():
-    before = set(map(id, Link.open_links()))
-    yield
-    leaked = [link for link in Link.open_links() if id(link) not in before]
-    for link in leaked:
-        link.close()
-    assert not leaked, f"test left links open: {leaked}"
+pytestmark = pytest.mark.usefixtures("no_leaked_links")
 
 
 def test_serial_from_a_mapping_opens_and_works():

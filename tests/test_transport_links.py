@@ -15,15 +15,7 @@ from cpmctl.errors import TransportError, TransportTimeout
 from cpmctl.transport import PAIR_KINDS, Link, LinkClosedError, open_link_pair
 from firmware_protocol import CommandCode, CommandResult, DeviceState, Fault, Frame
 
-
-@pytest.fixture(autouse=True)
-def no_leaked_links():
-    before = set(map(id, Link.open_links()))
-    yield
-    leaked = [link for link in Link.open_links() if id(link) not in before]
-    for link in leaked:
-        link.close()
-    assert not leaked, f"test left links open: {leaked}"
+pytestmark = pytest.mark.usefixtures("no_leaked_links")
 
 
 @pytest.fixture(params=PAIR_KINDS)

@@ -14,21 +14,14 @@ import time
 import pytest
 
 import firmware_protocol as fp
-from cpmctl.transport import PAIR_KINDS, Link, open_link_pair
+from cpmctl.transport import PAIR_KINDS, open_link_pair
 from firmware_protocol import DeviceState
 
 CYCLES = 10_000
 PERIOD = 0.001
 
 
-@pytest.fixture(autouse=True)
-def no_leaked_links():
-    before = set(map(id, Link.open_links()))
-    yield
-    leaked = [link for link in Link.open_links() if id(link) not in before]
-    for link in leaked:
-        link.close()
-    assert not leaked, f"test left links open: {leaked}"
+pytestmark = pytest.mark.usefixtures("no_leaked_links")
 
 
 def _voltages(k: int) -> tuple[float, float, float, float]:
