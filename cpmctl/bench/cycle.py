@@ -67,30 +67,33 @@ def run_cycle(
     emu_path = str(emulator_config or DEFAULT_EMULATOR)
     rt = runtime_sections(load_controller(ctl_path))
     period = rt.loop.period
-    emu = InProcessEmulator(load_emulator(emu_path), period=period)
+    emu = InProcessEmulator(load_emulator(emu_path))
     try:
-        link = emu.controller_link()
+        link = emu.host_link  # a PumpedLink: its recv services the emulator when nothing is queued
         rec = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz)  # in memory: the daemon pushes every cycle
         ctl = Controller(load_control(ctl_path), rt, link, recorder=rec)
         ctl.handshake()
         reply = ctl.request({"cmd": "start", "path": PATH_NAME, "controller": controller})
         if not reply.get("ok"):
             raise BenchUnavailable(f"cycle: start refused: {reply.get('error')}")
+        pump, link.pump = link.pump, None  # from here the emulator runs only outside the timed region
         times = np.empty(cycles, dtype=np.int64)
         clock = time.perf_counter_ns
-        t_sim = emu.time if hasattr(emu, "time") else 0.0
         for k in range(warmup + cycles):
-            emu.service()  # the plant's share: not timed
-            now = t_sim + k * period
+            emu.service()  # the plant's share (consume the last command, step, reply): not timed
             t0 = clock()
-            ctl.cycle(now)
+            ctl.cycle(k * period)
             t1 = clock()
             if k >= warmup:
                 times[k - warmup] = t1 - t0
+        link.pump = pump
         mode = ctl.modes.mode.name
+        faults = [f.code.name for f in ctl.faults]
     finally:
         with contextlib.suppress(Exception):
             emu.close()
+    if mode != "PATH":
+        raise BenchUnavailable(f"cycle: the controller left PATH during the run (mode {mode}, faults {faults})")
     us = times / 1e3
     return {
         "cycle_us_median": round(float(np.median(us)), 2),
@@ -109,12 +112,18 @@ def run_realtime(
     transport: str = "serial",
     ready_timeout: float = 180.0,
 ) -> dict:
-    """Run daemon + emulator processes for ``seconds`` of path following; the daemon's loop stats."""
+    """Run daemon + emulator processes for ``seconds`` of path following; the daemon's loop stats.
+
+    ``transport``: ``serial`` (COBS frames on the pty) or ``slcan`` (the emulator is an slcan
+    adapter on the pty; the daemon uses python-can's slcan interface).
+    """
     from cpmctl import ipc
 
+    if transport not in ("serial", "slcan"):
+        raise ValueError(f"transport must be serial or slcan, got {transport!r}")
     ctl_path = str(controller_config or DEFAULT_CONTROLLER)
     emu_path = str(emulator_config or DEFAULT_EMULATOR)
-    procs: list[subprocess.Popen] = []
+    procs: list[_Proc] = []
     with tempfile.TemporaryDirectory(prefix="cpmctl-bench-") as tmp:
         link, emu_sock, ctl_sock = f"{tmp}/dev", f"{tmp}/emu.sock", f"{tmp}/ctl.sock"
         notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
@@ -122,37 +131,22 @@ def run_realtime(
         cli = [sys.executable, "-m", "cpmctl"]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         env.pop("NOTIFY_SOCKET", None)
+        link_args = ["--transport", "serial", "--port", link]
+        if transport == "slcan":
+            link_args = ["--transport", "can", "--can-interface", "slcan", "--can-channel", link]
         try:
-            emu = subprocess.Popen(
-                [
-                    *cli,
-                    "emulator",
-                    "--config",
-                    emu_path,
-                    "--transport",
-                    transport,
-                    "--link",
-                    link,
-                    "--socket",
-                    emu_sock,
-                    "--clock",
-                    "realtime",
-                ],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE,
-                text=True,
+            emu = _Proc(
+                [*cli, "emulator", "--config", emu_path, "--transport", transport, "--link", link,
+                 "--socket", emu_sock, "--clock", "realtime"],
+                env, f"{tmp}/emulator.log", "the emulator",
             )
             procs.append(emu)
-            _wait_for(lambda: os.path.exists(link) and os.path.exists(emu_sock), 60.0, emu, "the emulator")
+            _wait_for(lambda: os.path.exists(link) and os.path.exists(emu_sock), 60.0, emu)
             _log(f"emulator up on {transport}; starting the daemon")
-            denv = dict(env, NOTIFY_SOCKET=f"{tmp}/notify")
-            daemon = subprocess.Popen(
-                [*cli, "daemon", "--config", ctl_path, "--transport", transport, "--port", link, "--socket", ctl_sock],
-                env=denv,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE,
-                text=True,
+            daemon = _Proc(
+                [*cli, "daemon", "--config", ctl_path, *link_args, "--socket", ctl_sock,
+                 "--state-dir", f"{tmp}/state"],
+                dict(env, NOTIFY_SOCKET=f"{tmp}/notify"), f"{tmp}/daemon.log", "the daemon",
             )
             procs.append(daemon)
             _wait_ready(notify, ready_timeout, daemon)
@@ -168,13 +162,13 @@ def run_realtime(
         finally:
             notify.close()
             for p in reversed(procs):
-                _terminate(p)
+                p.terminate()
     loop = st.get("loop", {})
-    missed_before = before.get("loop", {}).get("missed_cycles", 0) or 0
+    missed = int(loop.get("missed_cycles") or 0)
     return {
         "period_error_us_p99": loop.get("period_error_us_p99"),
-        "missed_cycles": int(loop.get("missed_cycles", 0) or 0),
-        "missed_cycles_during_run": int(loop.get("missed_cycles", 0) or 0) - int(missed_before),
+        "missed_cycles": missed,
+        "missed_cycles_during_run": missed - int(before.get("loop", {}).get("missed_cycles") or 0),
         "exec_us_p99": loop.get("exec_us_p99"),
         "realtime_rate_hz": loop.get("rate_hz"),
         "realtime_seconds": seconds,
@@ -183,23 +177,53 @@ def run_realtime(
     }
 
 
-def _wait_for(ok, timeout: float, proc: subprocess.Popen, what: str) -> None:
+class _Proc:
+    """A child process whose stderr goes to a file (a pipe nobody reads would stall it)."""
+
+    def __init__(self, argv: list[str], env: dict, log_path: str, what: str):
+        self.what = what
+        self.log_path = log_path
+        with open(log_path, "w") as log:
+            self.popen = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                          stderr=log)
+
+    def check(self) -> None:
+        if self.popen.poll() is not None:
+            raise BenchUnavailable(f"realtime: {self.what} exited with {self.popen.returncode}: {self.tail()}")
+
+    def tail(self) -> str:
+        with contextlib.suppress(OSError):
+            lines = [ln for ln in Path(self.log_path).read_text(errors="replace").splitlines() if ln.strip()]
+            if lines:
+                return lines[-1]
+        return "(no output)"
+
+    def terminate(self) -> None:
+        p = self.popen
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout=15.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def _wait_for(ok, timeout: float, proc: _Proc) -> None:
     deadline = time.monotonic() + timeout
     while not ok():
-        if proc.poll() is not None:
-            raise BenchUnavailable(f"realtime: {what} exited with {proc.returncode}: {_tail(proc)}")
+        proc.check()
         if time.monotonic() > deadline:
-            raise BenchUnavailable(f"realtime: {what} did not come up within {timeout:g} s")
+            raise BenchUnavailable(f"realtime: {proc.what} did not come up within {timeout:g} s")
         time.sleep(0.05)
 
 
-def _wait_ready(notify: socket.socket, timeout: float, proc: subprocess.Popen) -> None:
+def _wait_ready(notify: socket.socket, timeout: float, proc: _Proc) -> None:
     """Play systemd: wait for READY=1 on the notify socket."""
     deadline = time.monotonic() + timeout
     notify.settimeout(0.2)
     while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise BenchUnavailable(f"realtime: the daemon exited with {proc.returncode}: {_tail(proc)}")
+        proc.check()
         try:
             msg = notify.recv(4096).decode(errors="replace")
         except TimeoutError:
@@ -207,26 +231,6 @@ def _wait_ready(notify: socket.socket, timeout: float, proc: subprocess.Popen) -
         if "READY=1" in msg.split("\n"):
             return
     raise BenchUnavailable(f"realtime: no READY=1 from the daemon within {timeout:g} s")
-
-
-def _tail(proc: subprocess.Popen) -> str:
-    with contextlib.suppress(Exception):
-        _, err = proc.communicate(timeout=2.0)
-        lines = [ln for ln in (err or "").splitlines() if ln.strip()]
-        return lines[-1] if lines else "(no output)"
-    return "(no output)"
-
-
-def _terminate(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGTERM)
-        try:
-            p.wait(timeout=15.0)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-    with contextlib.suppress(Exception):
-        p.communicate(timeout=1.0)
 
 
 def machine_info() -> dict:
