@@ -199,3 +199,17 @@ def test_cli_errors_are_one_line_with_exit_codes(state_with_two_dumps, tmp_path,
     with pytest.raises(SystemExit) as ei:
         main(["recorder", "export", "x"])  # --csv is required
     assert ei.value.code == 2
+
+
+def test_cli_takes_the_state_dir_from_a_controller_config(state_with_two_dumps, repo, tmp_path, capsys):
+    import re
+
+    text = (repo / "config" / "controller.yaml").read_text()
+    text = text.replace("model: cpm.yaml", f"model: {repo / 'config' / 'cpm.yaml'}")
+    text, n = re.subn(r"(?m)^state_dir:.*$", f"state_dir: {state_with_two_dumps}", text)
+    if n == 0:
+        text += f"\nstate_dir: {state_with_two_dumps}\n"
+    cfg = tmp_path / "controller.yaml"
+    cfg.write_text(text)
+    assert main(["recorder", "--config", str(cfg), "list", "--json"]) == 0
+    assert len(capsys.readouterr().out.splitlines()) == 2

@@ -1,8 +1,8 @@
 """`cpmctl recorder [list | show DUMP | export DUMP --csv OUT] [--state-dir DIR]`: flight-recorder dumps.
 
-The state directory defaults to $STATE_DIRECTORY (set by systemd's StateDirectory=), else
-/var/lib/cpmctl. DUMP is a dump's name (or a unique prefix of it, or ``latest``) or a path to its
-``.npz``.
+The state directory is ``--state-dir DIR``, else the ``state_dir`` of ``--config controller.yaml``,
+else $STATE_DIRECTORY (set by systemd's StateDirectory=), else /var/lib/cpmctl. DUMP is a dump's
+name (or a unique prefix of it, or ``latest``) or a path to its ``.npz``.
 """
 
 from __future__ import annotations
@@ -22,6 +22,14 @@ def _default_state_dir() -> str:
     return (os.environ.get("STATE_DIRECTORY") or DEFAULT_STATE_DIR).split(":")[0]
 
 
+def _config_state_dir(path: str | None) -> str | None:
+    if path is None:
+        return None
+    from cpmctl.config.controller import load_controller
+
+    return load_controller(path).state_dir
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("recorder", help="list and export flight-recorder dumps (written on every fault)")
     p.add_argument(
@@ -30,6 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         help=f"the daemon's state directory (default: $STATE_DIRECTORY or {DEFAULT_STATE_DIR})",
     )
+    p.add_argument("--config", metavar="FILE", default=None, help="take the state directory from this controller.yaml")
     rsub = p.add_subparsers(dest="recorder_command", metavar="ACTION")
     ls = rsub.add_parser("list", help="list the dumps, oldest first (the default action)")
     ls.add_argument("--json", action="store_true", help="one JSON object per dump, one per line")
@@ -42,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    state_dir = args.state_dir or _default_state_dir()
+    state_dir = args.state_dir or _config_state_dir(args.config) or _default_state_dir()
     action = args.recorder_command or "list"
     if action == "list":
         return _list(state_dir, getattr(args, "json", False))
