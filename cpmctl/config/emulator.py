@@ -1,0 +1,216 @@
+"""Schema of an emulator scenario (``config/emulator.yaml``): the TRUE plant for software in the loop.
+
+A scenario names the nominal model (``plant.model``, a ``cpm.yaml`` relative to the scenario file)
+and says how the true robot differs from it: scaled link masses and inertias, shifted centres of
+mass, weaker motors, more damping, the actuators' extension-dependent inertia, friction in every
+joint, encoder quantisation and noise, transport latency, the firmware's timing and scripted
+faults. :func:`load_emulator` validates everything, including the friction law's numerical
+stability at the integrator step, so ``cpmctl config check`` catches a scenario that would blow up.
+
+Units are SI. Joint lists are ordered waist, shoulder, elbow, wrist.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from cpmctl.config.robot import RobotParams
+from cpmctl.config.schema import between, build, each, ge, gt, param
+from cpmctl.config.yamlio import read_yaml, resolve_relative
+from cpmctl.errors import ConfigError
+
+Err = Callable[[str, str], None]
+
+# The faults the emulator can inject (cpmctl.emulator.faults documents what each one does).
+FAULT_KINDS = ("drop", "delay", "corrupt", "freeze_encoder", "jump_encoder", "silent", "bus_off")
+MIN_SUBSTEP_RATE = 5000.0  # Hz: the plant integrator's slowest allowed substep rate
+_ZERO4 = (0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class PlantSection:
+    """How the true rigid body and motors differ from the nominal model."""
+
+    model: str = param(doc="nominal model file (cpm.yaml), relative to this scenario file")
+    initial_q: tuple[float, ...] = param(unit="rad", shape=(4,), doc="joint angles at start-up")
+    link_mass_scale: float = param(unit="1", rule=gt(0), default=1.0, doc="true/nominal link mass")
+    link_inertia_scale: float = param(
+        unit="1", rule=gt(0), default=1.0, doc="true/nominal link inertia about the centre of mass"
+    )
+    com_shift_fraction: float = param(
+        unit="1",
+        rule=between(-0.5, 0.5),
+        default=0.0,
+        doc="centre-of-mass shift of every link along its DH x axis, as a fraction of the link "
+        "length (turret d1, then a2, a3, a4); positive moves it toward the distal joint",
+    )
+    actuator_mass_scale: float = param(unit="1", rule=gt(0), default=1.0, doc="true/nominal actuator masses")
+    actuator_inertia: str = param(
+        default="varying",
+        choices=("varying", "averaged"),
+        doc="varying: the actuators' COM and inertia follow the extension d_i (the true plant); "
+        "averaged: the stroke average of the nominal model",
+    )
+    motor_K_scale: float = param(unit="1", rule=gt(0), default=1.0, doc="true/nominal motor torque per volt K_i")
+    motor_B_scale: float = param(unit="1", rule=ge(0), default=1.0, doc="true/nominal motor damping B_i")
+    motor_J_scale: float = param(unit="1", rule=gt(0), default=1.0, doc="true/nominal rotor inertia J_m,i")
+    substeps: int = param(unit="1", rule=ge(1), default=5, doc="RK4 steps per control period")
+    end_stop_stiffness: float = param(unit="N/m", rule=gt(0), default=5.0e7, doc="stroke end stop spring")
+    end_stop_damping: float = param(unit="N s/m", rule=ge(0), default=2.0e4, doc="stroke end stop damper")
+
+
+@dataclass(frozen=True)
+class FrictionSection:
+    """Joint friction, [waist, shoulder, elbow, wrist]. Regularised Coulomb + Stribeck + viscous:
+
+    tau_f = -(F_c + (F_s - F_c) exp(-(v/v_st)^2)) tanh(v/v_stick) - b v, which only removes energy.
+    """
+
+    coulomb: tuple[float, ...] = param(unit="N m", shape=(4,), rule=each(ge(0)), default=_ZERO4, doc="F_c")
+    static: tuple[float, ...] = param(
+        unit="N m", shape=(4,), rule=each(ge(0)), default=_ZERO4, doc="F_s >= F_c (breakaway)"
+    )
+    stribeck_velocity: tuple[float, ...] = param(
+        unit="rad/s", shape=(4,), rule=each(gt(0)), default=(0.01,) * 4, doc="v_st"
+    )
+    viscous: tuple[float, ...] = param(unit="N m s/rad", shape=(4,), rule=each(ge(0)), default=_ZERO4, doc="b")
+    stick_velocity: tuple[float, ...] = param(
+        unit="rad/s", shape=(4,), rule=each(gt(0)), default=(0.001,) * 4, doc="v_stick of the tanh regularisation"
+    )
+
+    def _check(self, err: Err) -> None:
+        for i, (fc, fs) in enumerate(zip(self.coulomb, self.static, strict=True)):
+            if fs < fc:
+                err(f"static[{i}]", f"must be >= coulomb[{i}] = {fc:g} N m (breakaway >= sliding), got {fs:g}")
+
+
+@dataclass(frozen=True)
+class SensorSection:
+    """Encoders: the linear axes read the extension d_i, the waist its motor-shaft angle."""
+
+    quantise: bool = param(default=True, doc="quantise the encoder readings")
+    extension_resolution: float = param(
+        unit="m", rule=ge(0), default=0.0, doc="extension encoder step; 0 = the model's encoders value"
+    )
+    waist_counts_per_rev: float = param(
+        unit="1/rev", rule=ge(0), default=0.0, doc="waist motor encoder; 0 = the model's encoders value"
+    )
+    extension_noise_std: float = param(unit="m", rule=ge(0), default=0.0, doc="Gaussian noise on d_i")
+    waist_noise_std: float = param(unit="rad", rule=ge(0), default=0.0, doc="Gaussian noise, waist motor angle")
+    seed: int = param(rule=ge(0), default=1, doc="noise generator seed (runs are reproducible)")
+
+
+@dataclass(frozen=True)
+class FirmwareSection:
+    control_period: float = param(unit="s", rule=between(1e-4, 0.1), default=0.001, doc="plant period")
+    watchdog_timeout: float = param(unit="s", rule=between(0.002, 1.0), default=0.05, doc="power-up timeout")
+    status_period: float = param(unit="s", rule=between(0.001, 10.0), default=0.1, doc="periodic STATUS")
+    firmware_build: int = param(rule=between(0, 65535), default=1, doc="reported in VERSION")
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One scripted (or run-time) fault injection. Exactly one of at_cycle / at_time triggers it."""
+
+    kind: str = param(choices=FAULT_KINDS, doc="what goes wrong")
+    at_cycle: int = param(rule=ge(-1), default=-1, doc="plant cycle at which it starts (-1: use at_time)")
+    at_time: float = param(unit="s", rule=ge(-1), default=-1.0, doc="plant time at which it starts (-1: unused)")
+    count: int = param(rule=ge(1), default=1, doc="frames (drop, delay, corrupt) or cycles it lasts")
+    direction: str = param(default="out", choices=("out", "in"), doc="drop/corrupt: firmware->host or host->fw")
+    axis: int = param(rule=between(0, 3), default=0, doc="encoder faults: axis 0 waist .. 3 wrist")
+    amount: float = param(default=0.0, doc="jump_encoder: offset added (m, or rad of the waist motor)")
+    detected: bool = param(default=True, doc="encoder faults: the firmware flags and latches ENCODER")
+    delay_periods: int = param(rule=ge(1), default=3, doc="delay: control periods each frame is held")
+
+    def _check(self, err: Err) -> None:
+        if (self.at_cycle >= 0) == (self.at_time >= 0):
+            err("", "give exactly one of at_cycle (>= 0) and at_time (>= 0)")
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """The whole scenario file. ``robot`` is the loaded nominal model (not a YAML key)."""
+
+    plant: PlantSection
+    friction: FrictionSection = param(default=FrictionSection())
+    sensors: SensorSection = param(default=SensorSection())
+    firmware: FirmwareSection = param(default=FirmwareSection())
+    latency_periods: int = param(rule=between(0, 100), default=0, doc="transport latency of a voltage command")
+    # named scripted faults; absent -> an empty mapping (load_emulator normalises the default)
+    faults: dict[str, FaultSpec] = param(default=())
+    description: str = param(default="")
+    # filled in by load_emulator
+    source: str = dataclasses.field(default="<config>", metadata={"internal": True})
+    robot: RobotParams | None = dataclasses.field(default=None, metadata={"internal": True})
+
+    def _check(self, err: Err) -> None:
+        rate = self.plant.substeps / self.firmware.control_period
+        if rate < MIN_SUBSTEP_RATE:
+            err(
+                "plant.substeps",
+                f"{self.plant.substeps} substeps per {self.firmware.control_period:g} s period is "
+                f"{rate:g} Hz; the integrator needs at least {MIN_SUBSTEP_RATE:g} Hz",
+            )
+
+    @property
+    def substep(self) -> float:
+        """The integrator step h [s]."""
+        return self.firmware.control_period / self.plant.substeps
+
+
+_INTERNAL = ("source", "robot")
+
+
+def load_emulator(path: str) -> EmulatorConfig:
+    """Load and fully validate a scenario file (and the nominal model it names)."""
+    data = read_yaml(path)
+    if isinstance(data, dict):
+        for key in _INTERNAL:
+            if key in data:
+                raise ConfigError(str(path), key, f"unknown key {key!r}")
+    cfg = build(EmulatorConfig, data, str(path))
+    return finish_emulator(cfg, str(path))
+
+
+def emulator_from_dict(data: Any, source: str) -> EmulatorConfig:
+    """Build a scenario from parsed data (tests, experiments); ``plant.model`` is relative to ``source``."""
+    return finish_emulator(build(EmulatorConfig, data, source), source)
+
+
+def finish_emulator(cfg: EmulatorConfig, source: str) -> EmulatorConfig:
+    """Load the nominal model, then check what needs it: joint ranges and integrator stability."""
+    from cpmctl.config import load_robot  # the nominal model file
+
+    model_path = resolve_relative(source, cfg.plant.model)
+    try:
+        robot = load_robot(model_path)
+    except ConfigError as err:
+        if err.file == model_path and err.rule == "no such file":
+            raise ConfigError(source, "plant.model", f"no such file: {model_path}") from None
+        raise
+    faults = cfg.faults if cfg.faults != () else types.MappingProxyType({})
+    cfg = dataclasses.replace(cfg, source=source, robot=robot, faults=faults)
+    _check_initial_pose(cfg)
+    from cpmctl.emulator.stability import check_friction_stability  # needs the model kernels
+
+    check_friction_stability(cfg)
+    return cfg
+
+
+def _check_initial_pose(cfg: EmulatorConfig) -> None:
+    from cpmctl.config.robot import JOINTS
+
+    assert cfg.robot is not None
+    for i, name in enumerate(JOINTS):
+        lo, hi = getattr(cfg.robot.joint_limits, name)
+        q = cfg.plant.initial_q[i]
+        if not lo <= q <= hi:
+            raise ConfigError(
+                cfg.source,
+                f"plant.initial_q[{i}]",
+                f"{name} angle {q:g} rad is outside the joint limits [{lo:g}, {hi:g}] rad of {cfg.plant.model}",
+            )

@@ -1,0 +1,34 @@
+"""The one definition of the true plant's extra parameter vector ``X`` (beside the model's ``P``).
+
+``P`` (:mod:`cpmctl.model.layout`) carries the true geometry, link inertial parameters and
+motors; ``X`` carries what only the true plant has: the actuators' mass data for the
+extension-dependent inertia, joint friction, the stroke end stops and the voltage limit.
+Joint-indexed blocks are [waist, shoulder, elbow, wrist]; actuator blocks [shoulder, elbow, wrist].
+"""
+
+from __future__ import annotations
+
+# actuator mass data (zero when the actuators are averaged into the links)
+HOUSING_ANGLE = 0  # (3,) housing pivot direction in the parent link's frame [rad]
+HOUSING_X = 3  # (3,) housing pivot P_h = h (cos, sin)(housing angle) [m], x
+HOUSING_Y = 6  # (3,) and y
+M_HOUSING = 9  # (3,) housing (motor) mass [kg]
+M_ROD = 12  # (3,) push-rod mass [kg]
+VARYING = 15  # 1.0: add the actuators' inertia at the current extension; 0.0: averaged in P
+
+# joint friction, per joint (4,) each
+F_COULOMB = 16  # F_c [N m]
+F_STATIC = 20  # F_s [N m]
+V_STRIBECK = 24  # v_st [rad/s]
+B_VISCOUS = 28  # b [N m s/rad]
+V_STICK = 32  # v_stick [rad/s]
+
+# stroke end stops on the extension d, and the amplifier
+STOP_K = 36  # [N/m]
+STOP_C = 37  # [N s/m]
+VOLTAGE_LIMIT = 38  # |u_i| <= this [V]
+
+X_LEN = 39
+
+# the state vector x of the integrator: [q (4) rad, q' (4) rad/s]
+STATE_LEN = 8
