@@ -77,6 +77,8 @@ def test_trigger_records_the_post_fault_window_then_writes_off_thread(tmp_path):
     assert rows[:, rec.R_CYCLE].tolist() == list(range(0, 70))  # 60 before + 10 after the trigger
     assert meta["post_rows"] == 10 and meta["trigger_index"] == 60
     assert fr.dumps_written == 1 and fr.last_dump == path
+    assert fr.close() and fr.trigger("after close", "Z", now=T0) is not None and fr.flush()  # restarts its writer
+    assert fr.dumps_written == 2
 
 
 def test_flush_writes_a_pending_dump_at_once(tmp_path):

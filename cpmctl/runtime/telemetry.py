@@ -45,6 +45,8 @@ from cpmctl.errors import CpmError
 from cpmctl.runtime import record as rec
 
 FORMATS = ("csv", "mcap")
+POLL_PERIOD = 0.05  # s, the writer process takes what is queued this often
+FLUSH_PERIOD = 0.5  # s, CSV flushed to the file this often
 TOPIC = "/cpm/cycle"
 _PIPE_BUF = getattr(select, "PIPE_BUF", 4096)
 assert rec.REC_BYTES <= _PIPE_BUF, "a record must fit one atomic pipe write"
@@ -343,22 +345,33 @@ def writer_main(argv: list[str] | None = None) -> int:
         return 2
     os.write(a.status_fd, b"ok\n")
     os.close(a.status_fd)
+    # Poll at POLL_PERIOD instead of blocking in read(): a blocked reader would be woken by every
+    # record (1000 context switches a second, each one a chance to delay the loop on a small
+    # machine); polling takes them in batches. The pipe holds seconds of records.
+    os.set_blocking(a.fd, False)
     buf = bytearray()
     last_flush = time.monotonic()
     code = 0
+    eof = False
     try:
-        while True:
-            chunk = os.read(a.fd, 1 << 16)
-            if not chunk:
-                break
-            buf += chunk
+        while not eof:
+            time.sleep(POLL_PERIOD)
+            while True:
+                try:
+                    chunk = os.read(a.fd, 1 << 16)
+                except BlockingIOError:
+                    break
+                if not chunk:
+                    eof = True
+                    break
+                buf += chunk
             n = len(buf) // rec.REC_BYTES
             if n:
                 rows = np.frombuffer(bytes(buf[: n * rec.REC_BYTES]), dtype=np.float64).reshape(n, rec.REC_LEN)
                 del buf[: n * rec.REC_BYTES]
                 sinks.write(rows)
             now = time.monotonic()
-            if now - last_flush > 0.5:
+            if now - last_flush > FLUSH_PERIOD:
                 sinks.flush()
                 last_flush = now
     except _Stop:
