@@ -1,0 +1,217 @@
+"""The emulated device: true plant + firmware twin + encoders + latency + fault injection.
+
+Frames in, outgoing items out (see :mod:`cpmctl.emulator.faults`); no I/O and no clock of its
+own: ``now`` (monotonic wall time [s]) is passed in. Two clock modes:
+
+* **lock-step**: every VOLTAGE_CMD that reaches the emulator is one cycle handshake: the plant
+  advances exactly one control period (even if a fault then loses the frame, or the firmware
+  drops it as stale: the controller's cycle happened), and the encoder reply carries the state
+  at the end of that period. Deterministic, as fast as the CPU allows.
+* **real-time**: :meth:`update` advances the plant on the wall clock, one period per period
+  elapsed; a VOLTAGE_CMD only sets the voltage and is answered with the newest encoder sample.
+  A late controller is simply late: its previous voltage (or 0 V after the watchdog) stays on.
+
+Latency: a voltage command takes effect ``latency_periods`` plant cycles after it was received.
+The amplifier output is 0 V whenever the firmware is not ENABLED (the delay line is flushed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cpmctl.config.emulator import EmulatorConfig, FaultSpec
+from cpmctl.emulator.faults import BUS_OFF, SEND, FaultInjector, Outgoing
+from cpmctl.emulator.firmware import FirmwareTiming, FirmwareTwin
+from cpmctl.emulator.plant import TruePlant
+from cpmctl.emulator.sensors import EncoderModel
+from firmware_protocol import DeviceState, Fault, Frame, MsgId, encode
+
+LOCKSTEP = "lockstep"
+REALTIME = "realtime"
+CLOCKS = (LOCKSTEP, REALTIME)
+MAX_CATCH_UP = 100  # real-time: at most this many periods per update; beyond, the clock resyncs
+
+
+class EmulatedDevice:
+    """One emulated CPM: ``receive(frame, now)`` and ``update(now)`` return what to transmit."""
+
+    def __init__(self, cfg: EmulatorConfig, clock: str = LOCKSTEP):
+        if clock not in CLOCKS:
+            raise ValueError(f"clock must be one of {CLOCKS}, got {clock!r}")
+        self.cfg = cfg
+        self.clock = clock
+        self.plant = TruePlant(cfg)
+        fw = cfg.firmware
+        self.firmware = FirmwareTwin(FirmwareTiming(fw.watchdog_timeout, fw.status_period, fw.firmware_build))
+        self.encoders = EncoderModel(cfg)
+        self.faults = FaultInjector(cfg.faults, fw.control_period)
+        self.period = fw.control_period
+        self.latency = cfg.latency_periods
+        self._delay_line = np.zeros((self.latency + 1, 4))  # row 0: the newest command
+        self._target = np.zeros(4)  # the newest accepted command while ENABLED [V]
+        self._applied = np.zeros(4)
+        self._true_pos = np.zeros(4)
+        self.reading = np.zeros(4)  # the newest encoder reading (protocol axes)
+        self.encoder_fault = [False] * 4
+        self.voltage_limited = [False] * 4
+        self.counters = {"cycles": 0, "rx_frames": 0, "tx_frames": 0, "replies": 0, "late_periods": 0}
+        self._t0: float | None = None  # real-time: wall time of plant time 0
+        self._was_silent = False
+        self._sample()
+
+    # --- truth, for the status socket and the experiments ----------------------------------------
+    @property
+    def cycle(self) -> int:
+        return self.plant.cycles
+
+    @property
+    def plant_time(self) -> float:
+        return self.plant.time
+
+    @property
+    def applied_voltage(self) -> np.ndarray:
+        return self._applied.copy()
+
+    # --- inputs ----------------------------------------------------------------------------------
+    def receive(self, frame: Frame, now: float) -> list[Outgoing]:
+        """One frame from the host."""
+        self.counters["rx_frames"] += 1
+        out: list[Outgoing] = []
+        handshake = self.clock == LOCKSTEP and frame.can_id == MsgId.VOLTAGE_CMD
+        if handshake:
+            self._begin_cycle(now, out)
+        fate = self.faults.take_in(frame)
+        accepted = None
+        if fate == "pass":
+            replies, accepted = self.firmware.handle(frame, now, self.plant_time)
+            self._emit_messages(replies, out)
+        elif fate == "corrupt":
+            self.firmware.counters["rx_errors"] += 1  # the receiver's CRC check caught it
+        if accepted is not None and self.firmware.enabled:
+            self._target[:] = accepted.u
+        if handshake:
+            self._step(now, out)
+        if accepted is not None:
+            a, b = self.firmware.encoder_reply(accepted.seq, tuple(self.reading), tuple(self.encoder_fault),
+                                               tuple(self.voltage_limited))
+            self.counters["replies"] += 1
+            self._emit_messages((a, b), out)
+        if handshake:
+            out.extend(self.faults.release(self.cycle))
+        self._cut_if_disabled()
+        return out
+
+    def update(self, now: float) -> list[Outgoing]:
+        """Timers: the watchdog and periodic STATUS; in real time also the plant's periods."""
+        out: list[Outgoing] = []
+        if self.clock == REALTIME:
+            if self._t0 is None:
+                self._t0 = now - self.plant_time
+            due = int((now - self._t0) / self.period) - self.cycle
+            if due > MAX_CATCH_UP:
+                self.counters["late_periods"] += due - MAX_CATCH_UP
+                self._t0 += (due - MAX_CATCH_UP) * self.period
+                due = MAX_CATCH_UP
+            for _ in range(due):
+                self._begin_cycle(now, out)
+                self._step(now, out)
+                out.extend(self.faults.release(self.cycle))
+        self._emit_messages(self.firmware.tick(now, self.plant_time), out)
+        self._cut_if_disabled()
+        return out
+
+    def next_deadline(self, now: float) -> float:
+        """Real time: the wall time of the next plant period (lock-step: now + one period)."""
+        if self.clock == REALTIME and self._t0 is not None:
+            return self._t0 + (self.cycle + 1) * self.period
+        return now + self.period
+
+    def inject(self, spec: FaultSpec, name: str | None = None) -> dict:
+        """Schedule a fault now (or at its at_cycle / at_time if later)."""
+        return self.faults.schedule(spec, self.cycle, name).describe()
+
+    def clear_injections(self) -> list[Outgoing]:
+        """End every fault; held (delayed) frames go out now."""
+        return [(SEND, f) for f in self.faults.clear()]
+
+    # --- one plant cycle -------------------------------------------------------------------------
+    def _cut_if_disabled(self) -> None:
+        """The amplifiers output 0 V at once whenever the firmware is not ENABLED."""
+        if not self.firmware.enabled:
+            self._target[:] = 0.0
+            self._applied[:] = 0.0
+            self._delay_line[:] = 0.0
+
+    def _begin_cycle(self, now: float, out: list[Outgoing]) -> None:
+        for f in self.faults.begin_cycle(self.cycle, self.reading):
+            if f.spec.kind == "bus_off":
+                out.append((BUS_OFF, None))
+                self._emit_messages(self.firmware.latch(Fault.BUS, "CAN bus-off (injected)", now), out)
+
+    def _step(self, now: float, out: list[Outgoing]) -> None:
+        fw = self.firmware
+        self._cut_if_disabled()
+        line = self._delay_line
+        if self.latency:
+            line[1:] = line[:-1]
+        line[0] = self._target
+        mask = self.plant.step(line[self.latency])
+        self._applied[:] = self.plant.u_applied
+        for i in range(4):
+            self.voltage_limited[i] = bool(mask >> i & 1)
+        self.counters["cycles"] += 1
+        detected = self._sample()
+        causes = (Fault.ENCODER if detected else Fault.NONE) | (Fault.BUS if self.faults.bus_off else Fault.NONE)
+        if detected and not fw.faults & Fault.ENCODER:
+            axes = [i for i, bad in enumerate(self.encoder_fault) if bad]
+            self._emit_messages(fw.latch(Fault.ENCODER, f"encoder reading invalid on axis {axes}", now), out)
+        fw.active_causes = causes
+        self._emit_messages(fw.tick(now, self.plant_time), out)
+        silent = self.faults.silent
+        if self._was_silent and not silent:
+            self._emit_messages([fw.status()], out)  # back on the line: say what happened
+        self._was_silent = silent
+
+    def _sample(self) -> bool:
+        p = self._true_pos
+        p[0] = self.plant.waist_motor_angle()
+        p[1:] = self.plant.extensions()
+        self.reading = self.encoders.read(p).copy()
+        self.encoder_fault = [False] * 4
+        return self.faults.apply_to_reading(self.reading, self.encoder_fault)
+
+    def _emit_messages(self, messages, out: list[Outgoing]) -> None:
+        for m in messages:
+            items = self.faults.take_out(encode(m), self.cycle)
+            self.counters["tx_frames"] += len(items)
+            out.extend(items)
+
+    # --- status ----------------------------------------------------------------------------------
+    def status(self, now: float) -> dict:
+        fw = self.firmware
+        age = fw.watchdog_age(now)
+        return {
+            "clock": self.clock,
+            "state": DeviceState(fw.state).name,
+            "faults": [{"code": name, "reason": fw.fault_reasons.get(name, "")}
+                       for name in (f.name for f in Fault if f.value and fw.faults & f and f.name)],
+            "fault_bits": int(fw.faults),
+            "watchdog_tripped": fw.watchdog_tripped,
+            "watchdog": {"timeout_s": fw.watchdog_timeout, "armed": fw.enabled,
+                         "since_last_feed_s": age},
+            "applied_voltage_V": self._applied.tolist(),
+            "commanded_voltage_V": self._target.tolist(),
+            "q": self.plant.q.tolist(),
+            "qd": self.plant.qd.tolist(),
+            "extension_m": self.plant.extensions().tolist(),
+            "wrist_m": self.plant.wrist_output()[:3].tolist(),
+            "encoder_reading": self.reading.tolist(),
+            "encoder_fault": list(self.encoder_fault),
+            "cycles": self.cycle,
+            "plant_time_s": self.plant_time,
+            "version_ok": fw.version_ok,
+            "last_voltage_seq": fw.last_voltage_seq,
+            "counters": {**self.counters, **fw.counters, **{"seq_" + k: v for k, v in fw.tracker.counters.items()},
+                         **{"fault_" + k: v for k, v in self.faults.counters.items()}},
+            "injections": self.faults.active(),
+        }
