@@ -36,6 +36,9 @@ def test_bench_json_quick_reports_every_key():
         pytest.skip(f"bench parts not built yet: {missing}")
     assert missing == {} and proc.returncode == 0, proc.stderr[-2000:]
     for key in NUMBERS:
+        if key.startswith("jit_"):  # --quick skips the cold compile
+            assert result[key] is None, key
+            continue
         assert isinstance(result[key], float) and result[key] > 0, key
     assert isinstance(result["missed_cycles"], int) and result["missed_cycles"] >= 0
     assert result["cycle_us_p99"] >= result["cycle_us_median"]

@@ -6,6 +6,7 @@ benchmark (:func:`cpmctl.bench.cycle.run_cycle`: cycle_us_median, cycle_us_p99) 
 real-time run against an emulator process (:func:`cpmctl.bench.cycle.run_realtime`:
 period_error_us_p99, missed_cycles), plus machine info. Progress goes to stderr.
 
+``--quick`` runs every part briefly and skips the JIT cold-compile timing (its keys are null).
 A part that cannot run here (e.g. no emulator) is reported under ``"unavailable"`` with the
 reason, and its keys are null; the exit status is then 1. This is a benchmark, not a test: the
 goals (cycle_us_median <= 50, period_error_us_p99 <= 100 on an idle machine) are reported under
@@ -33,7 +34,8 @@ PART_KEYS = {
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmark the law, one whole cycle and the real-time loop")
     p.add_argument("--json", action="store_true", help="print one JSON object (default: a readable table)")
-    p.add_argument("--quick", action="store_true", help="short runs (for a smoke test; numbers are noisier)")
+    p.add_argument("--quick", action="store_true",
+                   help="short runs for a smoke test: noisier numbers, no JIT cold/warm timing (null)")
     p.add_argument(
         "--only",
         metavar="PARTS",
@@ -104,7 +106,10 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
     if part == "law":
         from cpmctl.bench import law
 
-        return law.run(repeats=2000 if args.quick else 20000, config=args.config, jit=True)
+        out = law.run(repeats=2000 if args.quick else 20000, config=args.config, jit=not args.quick)
+        if args.quick:  # the cold compile alone takes longer than the rest of a quick run
+            out.update(jit_compile_cold_s=None, jit_load_warm_s=None)
+        return out
     if part == "cycle":
         n, warm = (1000, 200) if args.quick else (10000, 1000)
         return cyc.run_cycle(cycles=n, warmup=warm, controller_config=args.config, emulator_config=args.emulator_config)
