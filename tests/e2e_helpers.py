@@ -153,7 +153,8 @@ def start_daemon(procs: Procs, link: str, transport: str = "serial", name: str =
         dev = ["--transport", "can", "--can-interface", "slcan", "--can-channel", link]
     p = procs.spawn(name, ["daemon", "--config", config, *dev, "--socket", sock], env=env)
     if wait:
-        wait_for(lambda: os.path.exists(sock) and status(sock)["ok"], START_TIMEOUT, f"daemon {name} to serve {sock}", p)
+        wait_for(lambda: os.path.exists(sock) and status(sock)["ok"], START_TIMEOUT,
+                 f"daemon {name} to serve {sock}", p)
     return p, sock
 
 

@@ -130,7 +130,7 @@ class Controller:
         t = self.rt.transport
         first = self.fw.handshake(t.handshake_timeout if timeout is None else timeout, t.watchdog_timeout,
                                   self.period, **kw)
-        code = self.est.update(first.seq, first.position)
+        code = self.est.update(first.seq, first.position, self.fw.sent_at[first.seq])
         if code != EST_OK:
             self._fault(FaultCode.ENCODER_IMPLAUSIBLE, f"first encoder sample: {self.est.describe_rejection()}", 0.0)
         self.snapshot = self.status()
@@ -370,7 +370,7 @@ class Controller:
         # 2. estimate
         sample_ok = False
         if fresh is not None:
-            code = self.est.update(fresh.seq, fresh.position)
+            code = self.est.update(fresh.seq, fresh.position, fw.sent_at[fresh.seq])
             if code == EST_OK:
                 sample_ok = True
             elif code != EST_NOT_NEWER:
@@ -393,7 +393,7 @@ class Controller:
         self._law(now, dt)
 
         # 7. transmit
-        fw.send_cycle(self.u)
+        fw.send_cycle(self.u, now)
         if fw.link_error and self.modes.mode != Mode.FAULT:
             self._fault(FaultCode.TRANSPORT, fw.link_error, now)
 

@@ -9,8 +9,9 @@ Per sample, before any conversion, the plausibility checks:
 A sample that fails is not used (q and q' keep their last values) and the reason is reported.
 
 Conversion: q1 = (waist motor-shaft angle) / r_1 (worm gear), q_{2..4} = l^-1(d) of (14).
-Velocity: first-order low-pass of the finite difference, exactly discretised for a sample
-interval dt = (sequence gap) * period:  q'_f += (1 - exp(-dt / tau)) (dq/dt - q'_f),
+Velocity: first-order low-pass of the finite difference, exactly discretised for the sample
+interval dt (the time between the voltage commands the samples answer, which the firmware
+samples on; without those times, the sequence gap times the period):  q'_f += (1 - exp(-dt / tau)) (dq/dt - q'_f),
 tau = 1 / (2 pi f_c). Note that one 2 um encoder count per 1 ms cycle is 2 mm/s of d' noise:
 the cutoff trades that noise against phase lag.
 """
@@ -56,11 +57,11 @@ AXES = ("waist", "shoulder", "elbow", "wrist")
 
 
 @njit(cache=True)
-def estimate_k(raw, gap, P, E, S, dtmp, qtmp):
+def estimate_k(raw, dt, P, E, S, dtmp, qtmp):
     """Check and convert one encoder sample; update S. Returns an EST_* code. Allocates nothing.
 
-    raw (4,): waist motor-shaft angle [rad], extensions d2, d3, d4 [m]. gap: periods since the
-    previously accepted sample (>= 1). dtmp, qtmp: (3,) scratch.
+    raw (4,): waist motor-shaft angle [rad], extensions d2, d3, d4 [m]. dt: time since the
+    previously accepted sample [s] (> 0). dtmp, qtmp: (3,) scratch.
     """
     for i in range(4):
         if not math.isfinite(raw[i]):
@@ -75,7 +76,6 @@ def estimate_k(raw, gap, P, E, S, dtmp, qtmp):
             S[S_BAD_VALUE] = d
             return EST_STROKE
     r1 = P[mot_index(0, MOT_R)]
-    dt = gap * E[E_PERIOD]
     started = S[S_STARTED] != 0.0
     if started:
         rate = abs(raw[0] - S[S_RAW]) / r1 / dt
@@ -135,6 +135,7 @@ class Estimator:
         self._mask = (1 << seq_bits) - 1
         self._half = 1 << (seq_bits - 1)
         self.last_seq: int | None = None
+        self.last_time: float | None = None
         self.last_code = EST_OK
         self.rejected = 0
 
@@ -147,9 +148,14 @@ class Estimator:
         self.S[:] = 0.0
         self.S[S_BAD_AXIS] = -1.0
         self.last_seq = None
+        self.last_time = None
 
-    def update(self, seq: int, position) -> int:
-        """Check and take one sample; returns an EST_* code (EST_OK when q, q' were updated)."""
+    def update(self, seq: int, position, sampled_at: float | None = None) -> int:
+        """Check and take one sample; returns an EST_* code (EST_OK when q, q' were updated).
+
+        ``sampled_at`` [s]: when the sample was taken (the send time of the voltage command it
+        answers); the interval to the previous sample then comes from the clock, so a loop that
+        stalled does not make a normal motion look like an implausible jump."""
         if self.last_seq is None:
             gap = 1
         else:
@@ -160,10 +166,15 @@ class Estimator:
                 return EST_NOT_NEWER
         raw = self._raw
         raw[0], raw[1], raw[2], raw[3] = position
-        code = estimate_k(raw, float(gap), self.P, self.E, self.S, self._dtmp, self._qtmp)
+        dt = gap * self.E[E_PERIOD]
+        last = self.last_time
+        if sampled_at is not None and last is not None and sampled_at - last > 0.0:
+            dt = sampled_at - last
+        code = estimate_k(raw, dt, self.P, self.E, self.S, self._dtmp, self._qtmp)
         self.last_code = code
         if code == EST_OK:
             self.last_seq = seq
+            self.last_time = sampled_at
         else:
             self.rejected += 1
         return code

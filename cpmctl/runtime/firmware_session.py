@@ -64,6 +64,7 @@ class FirmwareSession:
         self.assembler = CycleAssembler()
         self.seq = 0  # seq of the next VOLTAGE_CMD
         self.last_sent_seq = -1
+        self.sent_at = [None] * 256  # when each seq was sent [s]: the firmware samples on it
         self.heartbeat_every = max(1, heartbeat_every)
         self._hb_count = 0
         self._hb_counter = 0
@@ -129,8 +130,9 @@ class FirmwareSession:
         """Queue a DEVICE_CMD for this cycle's transmission (before the voltage command)."""
         self._pending_cmds.append(code)
 
-    def send_cycle(self, u) -> None:
-        """Send pending DEVICE_CMDs, then VOLTAGE_CMD(seq, u) [V], and a heartbeat when due."""
+    def send_cycle(self, u, now: float | None = None) -> None:
+        """Send pending DEVICE_CMDs, then VOLTAGE_CMD(seq, u) [V], and a heartbeat when due.
+        ``now`` [s] is remembered as the sample time of the reply to this seq."""
         link = self.link
         try:
             if self._pending_cmds:
@@ -138,6 +140,7 @@ class FirmwareSession:
                     link.send(encode(DeviceCommand(code)))
                 self._pending_cmds.clear()
             link.send(encode(VoltageCommand(self.seq, (float(u[0]), float(u[1]), float(u[2]), float(u[3])))))
+            self.sent_at[self.seq] = now
             self.last_sent_seq = self.seq
             self.seq = (self.seq + 1) & 0xFF
             self._hb_count += 1
@@ -184,7 +187,7 @@ class FirmwareSession:
         self.send_now(DeviceCommand(CommandCode.DISABLE))  # SPEC 10.2: also resets the fw's seq tracker
         self.send_now(WatchdogConfig(watchdog_timeout))
         while True:  # 0 V voltage commands at the loop period until the encoders answer
-            self.send_cycle((0.0, 0.0, 0.0, 0.0))
+            self.send_cycle((0.0, 0.0, 0.0, 0.0), clock())
             sleep(period)
             fresh = self.receive(clock())
             if fresh is not None:

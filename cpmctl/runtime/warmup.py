@@ -27,7 +27,7 @@ def warm_up(control) -> float:
     qd = np.zeros(4)
     raw = np.array([q[0] * P[mot_index(0, MOT_R)], *model.actuator_extension(q)])
     S = np.zeros(S_LEN)
-    estimate_k(raw, 1.0, P, pack_estimator(EstimatorConfig(), 1e-3), S, np.zeros(3), np.zeros(3))
+    estimate_k(raw, 1e-3, P, pack_estimator(EstimatorConfig(), 1e-3), S, np.zeros(3), np.zeros(3))
     u = np.zeros(4)
     joint_servo_k(q, qd, q.copy(), qd.copy(), 1e-3, P, pack_servo(HoldConfig(), model.voltage_limit),
                   np.zeros(SERVO_STATE_LEN), np.zeros(SERVO_WORK_LEN), u)
