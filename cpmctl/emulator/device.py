@@ -42,7 +42,8 @@ class EmulatedDevice:
         self.clock = clock
         self.plant = TruePlant(cfg)
         fw = cfg.firmware
-        self.firmware = FirmwareTwin(FirmwareTiming(fw.watchdog_timeout, fw.status_period, fw.firmware_build))
+        self.firmware = FirmwareTwin(FirmwareTiming(fw.watchdog_timeout, fw.status_period, fw.firmware_build,
+                                                    plant_clock_watchdog=clock == LOCKSTEP))
         self.encoders = EncoderModel(cfg)
         self.faults = FaultInjector(cfg.faults, fw.control_period)
         self.period = fw.control_period
@@ -126,6 +127,11 @@ class EmulatedDevice:
             return self._t0 + (self.cycle + 1) * self.period
         return now + self.period
 
+    def power_off(self) -> None:
+        """The emulator stops: amplifiers off (0 V), the firmware DISABLED."""
+        self.firmware.power_off()
+        self._cut_if_disabled()
+
     def inject(self, spec: FaultSpec, name: str | None = None) -> dict:
         """Schedule a fault now (or at its at_cycle / at_time if later)."""
         return self.faults.schedule(spec, self.cycle, name).describe()
@@ -198,7 +204,8 @@ class EmulatedDevice:
             "fault_bits": int(fw.faults),
             "watchdog_tripped": fw.watchdog_tripped,
             "watchdog": {"timeout_s": fw.watchdog_timeout, "armed": fw.enabled,
-                         "since_last_feed_s": age},
+                         "since_last_feed_s": age, "last_feed_s": fw.last_feed,
+                         "tripped_at_s": fw.trip_time, "tripped_after_feed_s": fw.trip_age},
             "applied_voltage_V": self._applied.tolist(),
             "commanded_voltage_V": self._target.tolist(),
             "q": self.plant.q.tolist(),

@@ -15,9 +15,10 @@ State machine (DeviceState)::
   bus-off still active: REFUSED_CAUSE_PERSISTS); the persisting bits stay, the others clear.
   ENABLE and DISABLE reset the sequence tracker (SPEC.md section 4).
 * The watchdog is fed ONLY by accepted VOLTAGE_CMDs (newer sequence number). While ENABLED, if
-  none arrived within the timeout, on the wall clock OR in plant time, the firmware applies
-  0 V, latches WATCHDOG and goes to FAULT. The wall clock catches a dead controller in every
-  clock mode; plant time makes lost commands trip it deterministically in lock-step.
+  none arrived within the timeout, on the wall clock OR (lock-step) in plant time, the firmware
+  applies 0 V, latches WATCHDOG and goes to FAULT. The wall clock catches a dead controller in
+  every clock mode; plant time makes lost commands trip it deterministically in lock-step. (In
+  real time, plant time is only the wall clock rounded to periods, so the wall clock alone rules.)
 * Every accepted VOLTAGE_CMD is answered by ENCODER_A + ENCODER_B with its sequence number;
   stale or duplicate ones are dropped and counted (STATUS.stale_cmd_count). STATUS goes out
   after every command, on every state change, on STATUS_REQUEST and every ``status_period``.
@@ -65,6 +66,7 @@ class FirmwareTiming:
     watchdog_timeout: float = 0.05  # s, power-up value (WATCHDOG_CONFIG changes it)
     status_period: float = 0.1  # s, periodic STATUS
     firmware_build: int = 1
+    plant_clock_watchdog: bool = True  # also trip on plant time (lock-step); real time: wall only
 
 
 class FirmwareTwin:
@@ -87,6 +89,8 @@ class FirmwareTwin:
                          "heartbeats": 0, "status_sent": 0, "watchdog_trips": 0}
         self._feed_wall: float | None = None
         self._feed_plant: float | None = None
+        self.trip_time: float | None = None  # wall time of the last watchdog trip
+        self.trip_age: float | None = None  # wall time from the last feed to that trip
         self._next_status: float | None = None
 
     # --- queries -------------------------------------------------------------------------------
@@ -97,6 +101,16 @@ class FirmwareTwin:
     @property
     def watchdog_tripped(self) -> bool:
         return bool(self.faults & Fault.WATCHDOG)
+
+    @property
+    def last_feed(self) -> float | None:
+        """Wall time of the last watchdog feed (an accepted VOLTAGE_CMD or ENABLE)."""
+        return self._feed_wall
+
+    def power_off(self) -> None:
+        """Power down: amplifiers off. (A real firmware loses its state; the twin keeps it to report.)"""
+        if self.state == DeviceState.ENABLED:
+            self.state = DeviceState.DISABLED
 
     def watchdog_age(self, now: float) -> float | None:
         """Wall time since the watchdog was last fed [s], None if never."""
@@ -165,6 +179,8 @@ class FirmwareTwin:
         out: list[Message] = []
         if self.state == DeviceState.ENABLED and self._watchdog_expired(now, plant_time):
             self.counters["watchdog_trips"] += 1
+            self.trip_time = now
+            self.trip_age = None if self._feed_wall is None else now - self._feed_wall
             out.extend(self.latch(Fault.WATCHDOG, "no voltage command within "
                                   f"{self.watchdog_timeout * 1e3:g} ms while enabled", now))
         due = self._next_status
@@ -190,8 +206,10 @@ class FirmwareTwin:
         limit = self.watchdog_timeout
         if self._feed_wall is None or self._feed_plant is None:
             return True  # cannot happen: ENABLE feeds it
+        if now - self._feed_wall > limit:
+            return True
         # a tiny tolerance so that plant time, a sum of periods, does not trip one period early
-        return now - self._feed_wall > limit or plant_time - self._feed_plant > limit + 1e-9
+        return self.timing.plant_clock_watchdog and plant_time - self._feed_plant > limit + 1e-9
 
     def _command(self, code: CommandCode, now: float, plant_time: float) -> None:
         if code == CommandCode.ENABLE:

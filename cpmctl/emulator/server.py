@@ -1,0 +1,193 @@
+"""Serving the emulated CPM to another process: the firmware's end of a serial or slcan pty, or a
+python-can virtual bus channel, plus the JSON-lines status socket.
+
+    serial   COBS + CRC frames on a new pty (PtyLink); the daemon opens SerialLink(PATH)
+    slcan    an slcan USB-CAN adapter on a new pty (SlcanPtyAdapter); the daemon opens
+             python-can's own slcan interface, CanLink("slcan", PATH)
+    virtual  a python-can virtual bus channel named PATH (same process only)
+
+For the ptys, PATH becomes a symlink to the pty's slave, like socat's ``pty,link=``; it is
+removed on exit. An existing PATH is replaced only if it is a stale symlink (its target is gone).
+
+One loop thread owns the device: it waits for frames until the next plant period (real time)
+or timer check (lock-step), feeds them to :class:`~cpmctl.emulator.device.EmulatedDevice`, and
+sends what comes out. The status socket (its own thread, :mod:`cpmctl.ipc`) reads a status
+snapshot and schedules faults under the same lock; it never feeds the watchdog.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+import time
+
+from cpmctl.config.emulator import EmulatorConfig, FaultSpec
+from cpmctl.config.schema import build
+from cpmctl.emulator.device import CLOCKS, LOCKSTEP, EmulatedDevice
+from cpmctl.emulator.outlets import ErrorFrameCanLink, make_outlet
+from cpmctl.errors import CommandError, ConfigError, TransportError
+from cpmctl.ipc import JsonLineServer
+from cpmctl.transport import PtyLink, SlcanPtyAdapter
+
+TRANSPORTS = ("serial", "slcan", "virtual")
+TIMER_PERIOD = 0.001  # s: lock-step timer checks (watchdog on the wall clock, periodic STATUS)
+MAX_FRAMES_PER_PASS = 256
+
+
+def check_link_path(path: str) -> None:
+    """Raise CommandError unless ``path`` may become our symlink (absent, or a stale symlink)."""
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise CommandError(f"--link {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise CommandError(f"--link {path}: directory {parent} is not writable")
+    if os.path.islink(path):
+        target = os.readlink(path)
+        if os.path.exists(path):
+            raise CommandError(f"--link {path}: exists and points to {target}, which exists (another "
+                               "emulator?); refusing to replace it")
+    elif os.path.exists(path):
+        raise CommandError(f"--link {path}: exists and is not a symlink; refusing to replace it")
+
+
+def make_symlink(target: str, path: str) -> None:
+    """Point ``path`` at ``target`` atomically (replacing a stale symlink)."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(tmp)
+    os.symlink(target, tmp)
+    os.replace(tmp, path)
+
+
+class EmulatorServer:
+    """``start()``, then ``serve(stop)`` in the thread that owns the device, then ``close()``."""
+
+    def __init__(self, cfg: EmulatorConfig, transport: str, link: str, socket_path: str | None = None,
+                 clock: str = LOCKSTEP):
+        if transport not in TRANSPORTS:
+            raise CommandError(f"--transport must be one of {', '.join(TRANSPORTS)}, got {transport!r}")
+        if clock not in CLOCKS:
+            raise CommandError(f"--clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
+        self.cfg = cfg
+        self.transport = transport
+        self.link_path = link
+        self.socket_path = socket_path
+        self.device = EmulatedDevice(cfg, clock)
+        self.lock = threading.Lock()
+        self.counters = {"link_errors": 0, "tx_dropped": 0}
+        self.last_link_error = ""
+        self.slave_path: str | None = None
+        self._link = None
+        self._outlet = None
+        self._ipc: JsonLineServer | None = None
+        self._own_symlink = False
+
+    # --- life cycle ------------------------------------------------------------------------------
+    def start(self) -> EmulatorServer:
+        if self.transport != "virtual":
+            check_link_path(self.link_path)
+        try:
+            if self.transport == "serial":
+                self._link = PtyLink().open()
+            elif self.transport == "slcan":
+                self._link = SlcanPtyAdapter().open()
+            else:
+                self._link = ErrorFrameCanLink("virtual", self.link_path).open()
+            self._outlet = make_outlet(self._link)
+            if self.transport != "virtual":
+                self.slave_path = self._link.slave_path
+                make_symlink(self.slave_path, self.link_path)
+                self._own_symlink = True
+            if self.socket_path:
+                self._ipc = JsonLineServer(self.socket_path, self.handle_request).start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def close(self) -> None:
+        with self.lock:
+            self.device.power_off()  # the amplifiers go off with the process
+        if self._ipc is not None:
+            self._ipc.close()
+            self._ipc = None
+        if self._own_symlink:
+            with contextlib.suppress(FileNotFoundError):
+                if os.path.islink(self.link_path) and os.readlink(self.link_path) == self.slave_path:
+                    os.unlink(self.link_path)
+            self._own_symlink = False
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+    def __enter__(self) -> EmulatorServer:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- the loop --------------------------------------------------------------------------------
+    def serve(self, stop: threading.Event) -> None:
+        """Run until ``stop`` is set."""
+        dev = self.device
+        while not stop.is_set():
+            now = time.monotonic()
+            wait = dev.next_deadline(now) - now if dev.clock != LOCKSTEP else TIMER_PERIOD
+            frame = self._recv(max(0.0, min(wait, TIMER_PERIOD)))
+            with self.lock:
+                n = 0
+                while frame is not None and n < MAX_FRAMES_PER_PASS:
+                    self._send(dev.receive(frame, time.monotonic()))
+                    n += 1
+                    frame = self._recv(0.0)
+                self._send(dev.update(time.monotonic()))
+
+    def _recv(self, timeout: float):
+        try:
+            return self._link.recv(timeout)
+        except TransportError as err:
+            self.counters["link_errors"] += 1
+            self.last_link_error = str(err)
+            return None
+
+    def _send(self, items) -> None:
+        if not items:
+            return
+        try:
+            self._outlet.send(items)
+        except TransportError as err:  # the host stopped reading (e.g. it was killed)
+            self.counters["tx_dropped"] += 1
+            self.last_link_error = str(err)
+
+    # --- the status socket -----------------------------------------------------------------------
+    def handle_request(self, req: dict) -> dict:
+        cmd = req.get("cmd")
+        if cmd == "status":
+            with self.lock:
+                st = self.device.status(time.monotonic())
+            st["transport"] = {"kind": self.transport, "link": self.link_path, "device": self.slave_path,
+                               "link_counters": self._link.counters if self._link else {}, **self.counters,
+                               "last_error": self.last_link_error}
+            st["scenario"] = self.cfg.source
+            return st
+        if cmd == "inject":
+            spec = fault_from_request(req)
+            with self.lock:
+                return {"injection": self.device.inject(spec)}
+        if cmd == "clear_injections":
+            with self.lock:
+                self._send(self.device.clear_injections())
+            return {}
+        raise CommandError(f"unknown command {cmd!r} (expected status, inject, clear_injections)")
+
+
+def fault_from_request(req: dict) -> FaultSpec:
+    """A FaultSpec from an ``inject`` request; starts now unless it names at_cycle or at_time."""
+    body = {k: v for k, v in req.items() if k != "cmd"}
+    if "at_cycle" not in body and "at_time" not in body:
+        body["at_cycle"] = 0  # a start in the past means now
+    try:
+        return build(FaultSpec, body, "inject")
+    except ConfigError as err:
+        raise CommandError(str(err)) from None

@@ -1,0 +1,239 @@
+"""`cpmctl emulator` as a separate process: the watchdog when the controller process is killed
+mid-motion, python-can's own slcan interface across processes with run-time fault injection
+through the status socket, `cpmctl --socket PATH status --json`, clean exit on SIGTERM, and
+one-line errors (exit 2) for bad scenario files and link paths."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from cpmctl.ipc import JsonLineClient, request
+from cpmctl.transport import CanLink, LinkBusError
+from firmware_protocol import (
+    CommandCode,
+    CountingDecoder,
+    CycleAssembler,
+    DeviceCommand,
+    DeviceState,
+    EncoderA,
+    EncoderB,
+    Status,
+    VersionRequest,
+    VoltageCommand,
+    encode,
+)
+
+pytestmark = pytest.mark.slow
+PY = sys.executable
+
+# The controller side, as its own process: enable, then VOLTAGE_CMDs at 1 kHz (absolute deadlines).
+CONTROLLER = r"""
+import sys, time
+from cpmctl.transport import SerialLink
+from firmware_protocol import (CommandCode, CountingDecoder, DeviceCommand, DeviceState, Status,
+                               VersionRequest, VoltageCommand, encode)
+link = SerialLink(sys.argv[1]).open()
+dec = CountingDecoder()
+link.send(encode(VersionRequest()))
+link.send(encode(DeviceCommand(CommandCode.ENABLE)))
+seq, t, said = 0, time.monotonic(), False
+while True:
+    link.send(encode(VoltageCommand(seq, (0.0, 6.0, -4.0, 2.0))))
+    seq = (seq + 1) & 0xFF
+    while (f := link.recv(0.0)) is not None:
+        m = dec.decode(f)
+        if isinstance(m, Status) and m.state == DeviceState.ENABLED and not said:
+            print("enabled", flush=True)
+            said = True
+    t += 0.001
+    time.sleep(max(0.0, t - time.monotonic()))
+"""
+
+
+def start_emulator(tmp_path, repo, *args, config="emulator.yaml"):
+    link, sock = tmp_path / "tty", tmp_path / "emu.sock"
+    cmd = [PY, "-m", "cpmctl", "emulator", "--config", str(repo / "config" / config), "--link", str(link),
+           "--socket", str(sock), *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120.0  # a cold numba cache compiles the plant first
+    while not (sock.exists() and link.is_symlink()):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            out, err = proc.communicate()
+            pytest.fail(f"emulator did not start: rc={proc.returncode} stderr={err!r}")
+        time.sleep(0.05)
+    return proc, link, sock
+
+
+def stop_emulator(proc) -> tuple[int, str, str]:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=10)
+    return proc.returncode, out, err
+
+
+def test_watchdog_when_the_controller_is_killed_mid_motion(tmp_path, repo):
+    emu, link, sock = start_emulator(tmp_path, repo, "--transport", "serial", "--clock", "realtime")
+    ctl = subprocess.Popen([PY, "-c", CONTROLLER, str(link)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert ctl.stdout.readline().strip() == "enabled"
+        with JsonLineClient(str(sock)) as client:
+            deadline = time.monotonic() + 10.0
+            st = client.request({"cmd": "status"})
+            while not (st["state"] == "ENABLED" and st["applied_voltage_V"] == [0.0, 6.0, -4.0, 2.0]):
+                assert time.monotonic() < deadline, st
+                time.sleep(0.01)
+                st = client.request({"cmd": "status"})
+            time.sleep(0.2)  # mid-motion
+            st = client.request({"cmd": "status"})
+            assert abs(st["qd"][1]) > 1e-3 and not st["watchdog_tripped"]
+            os.kill(ctl.pid, signal.SIGKILL)
+            t_kill = time.monotonic()
+            # Status queries alone, as fast as we can send them, must not keep it alive.
+            queries = 0
+            while not st["watchdog_tripped"]:
+                assert time.monotonic() - t_kill < 5.0, st
+                st = client.request({"cmd": "status"})
+                queries += 1
+        wd = st["watchdog"]
+        period, timeout = 0.001, wd["timeout_s"]
+        assert st["state"] == "FAULT" and [f["code"] for f in st["faults"]] == ["WATCHDOG"]
+        assert st["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0]
+        assert wd["last_feed_s"] < t_kill + 0.005  # the last command came from the controller (or was in flight)
+        # the emulator checks every period: it trips within timeout + 1 period of the last
+        # command; 10 ms more are allowed for the OS scheduling this loaded test machine
+        assert timeout <= wd["tripped_after_feed_s"] <= timeout + period + 0.010, wd
+        assert wd["tripped_at_s"] - t_kill <= timeout + period + 0.010
+        assert queries > 10
+    finally:
+        ctl.kill()
+        ctl.wait()
+        rc, out, err = stop_emulator(emu)
+    assert rc == 0 and out == ""
+    assert not link.exists() and not link.is_symlink() and not sock.exists()
+    print(f"watchdog tripped {wd['tripped_after_feed_s'] * 1e3:.2f} ms after the last command", file=sys.stderr)
+
+
+class SlcanHost:
+    def __init__(self, path):
+        self.link = CanLink("slcan", str(path), sleep_after_open=0).open()
+        self.dec, self.asm = CountingDecoder(), CycleAssembler()
+        self.statuses, self.bus_errors, self.seq = [], [], 0
+
+    def drain(self, wait=0.03):
+        """Frames until a cycle is complete, `wait` has passed, or 20 ms of silence after the first
+        frame (the watchdog gives the host only 50 ms between cycles)."""
+        fresh = None
+        got = False
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            try:
+                f = self.link.recv(0.02)
+            except LinkBusError as err:
+                self.bus_errors.append(err.kind)
+                continue
+            if f is None:
+                if got:
+                    break
+                continue
+            got = True
+            m = self.dec.decode(f)
+            if isinstance(m, (EncoderA, EncoderB)):
+                fresh = self.asm.feed(m) or fresh
+                if fresh is not None:
+                    break  # the cycle is complete
+            elif isinstance(m, Status):
+                self.statuses.append(m)
+        return fresh
+
+    def cycle(self, u=(0.0, 0.0, 0.0, 0.0)):
+        self.link.send(encode(VoltageCommand(self.seq, u)))
+        self.seq = (self.seq + 1) & 0xFF
+        return self.drain()
+
+
+def test_slcan_across_processes_with_faults_injected_through_the_socket(tmp_path, repo):
+    emu, link, sock = start_emulator(tmp_path, repo, "--transport", "slcan", "--clock", "lockstep",
+                                     config="emulator-nominal.yaml")
+    host = None
+    try:
+        host = SlcanHost(link)
+        host.link.send(encode(VersionRequest()))
+        host.drain(0.3)
+        host.link.send(encode(DeviceCommand(CommandCode.ENABLE)))  # the watchdog runs from here:
+        for _ in range(20):  # cycle at once
+            cyc = host.cycle((0.0, 3.0, 0.0, 0.0))
+            assert cyc is not None and cyc.state == DeviceState.ENABLED
+        reply = request(str(sock), {"cmd": "inject", "kind": "corrupt", "count": 2})
+        assert reply["ok"] and reply["injection"]["kind"] == "corrupt"
+        for _ in range(3):
+            host.cycle()
+        assert host.link.counters.get("rx_malformed") == 2  # python-can could not parse 2 lines
+        assert host.asm.counters["incomplete"] + host.asm.counters["lost"] >= 1
+        host.link.send(encode(DeviceCommand(CommandCode.DISABLE)))  # before we stop cycling
+        host.drain(0.1)
+        bad = request(str(sock), {"cmd": "inject", "kind": "teleport"})
+        assert not bad["ok"] and "kind" in bad["error"] and "teleport" in bad["error"]
+        out = subprocess.run([PY, "-m", "cpmctl", "--socket", str(sock), "status", "--json"],
+                             capture_output=True, text=True, timeout=30)
+        assert out.returncode == 0, out.stderr
+        st = json.loads(out.stdout)
+        assert st["state"] == "DISABLED" and st["cycles"] == 23 and len(st["q"]) == 4
+        assert not st["watchdog_tripped"]
+        assert st["counters"]["fault_corrupted_out"] == 2
+        assert st["transport"]["kind"] == "slcan"
+    finally:
+        if host is not None:
+            host.link.close()
+        rc, out, err = stop_emulator(emu)
+    assert rc == 0 and out == "" and "ready" in err
+    assert not link.is_symlink() and not sock.exists()
+
+
+def run_cli(*args):
+    return subprocess.run([PY, "-m", "cpmctl", "emulator", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_bad_scenario_file_is_one_line_exit_2(tmp_path, repo):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"plant:\n  model: {repo / 'config' / 'cpm.yaml'}\n  initial_q: [0, 0.6, -1.6, 1.0]\n"
+                   "  link_mass_scale: -1\n")
+    r = run_cli("--config", str(bad), "--link", str(tmp_path / "tty"))
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "plant.link_mass_scale" in lines[0] and "must be > 0" in lines[0]
+
+
+@pytest.mark.parametrize("case", ["no directory", "a regular file", "a live symlink"])
+def test_bad_link_path_is_one_line_exit_2(tmp_path, repo, case):
+    if case == "no directory":
+        path = tmp_path / "missing" / "tty"
+    elif case == "a regular file":
+        path = tmp_path / "tty"
+        path.write_text("")
+    else:
+        path = tmp_path / "tty"
+        os.symlink(tmp_path, path)  # points at something that exists
+    r = run_cli("--config", str(repo / "config" / "emulator-nominal.yaml"), "--link", str(path))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0]
+    if case != "no directory":
+        assert path.exists()  # left alone
+
+
+def test_a_stale_symlink_is_replaced(tmp_path, repo):
+    os.symlink(tmp_path / "gone", tmp_path / "tty")
+    emu, link, sock = start_emulator(tmp_path, repo, "--transport", "serial", config="emulator-nominal.yaml")
+    try:
+        assert os.readlink(link).startswith("/dev/")
+    finally:
+        rc, _, _ = stop_emulator(emu)
+    assert rc == 0 and not link.is_symlink()
