@@ -30,6 +30,7 @@ LOCKSTEP = "lockstep"
 REALTIME = "realtime"
 CLOCKS = (LOCKSTEP, REALTIME)
 MAX_CATCH_UP = 100  # real-time: at most this many periods per update; beyond, the clock resyncs
+_ENABLED = DeviceState.ENABLED
 
 
 class EmulatedDevice:
@@ -48,11 +49,10 @@ class EmulatedDevice:
         self.faults = FaultInjector(cfg.faults, fw.control_period)
         self.period = fw.control_period
         self.latency = cfg.latency_periods
-        self._delay_line = np.zeros((self.latency + 1, 4))  # row 0: the newest command
+        self._delay_line = np.zeros((self.latency + 1, 4))  # a ring of the commands in flight
         self._target = np.zeros(4)  # the newest accepted command while ENABLED [V]
         self._applied = np.zeros(4)
-        self._true_pos = np.zeros(4)
-        self.reading = np.zeros(4)  # the newest encoder reading (protocol axes)
+        self.reading = [0.0] * 4  # the newest encoder reading (protocol axes)
         self.encoder_fault = [False] * 4
         self.voltage_limited = [False] * 4
         self.counters = {"cycles": 0, "rx_frames": 0, "tx_frames": 0, "replies": 0, "late_periods": 0}
@@ -93,8 +93,8 @@ class EmulatedDevice:
         if handshake:
             self._step(now, out)
         if accepted is not None:
-            a, b = self.firmware.encoder_reply(accepted.seq, tuple(self.reading), tuple(self.encoder_fault),
-                                               tuple(self.voltage_limited))
+            a, b = self.firmware.encoder_reply(accepted.seq, self.reading, self.encoder_fault,
+                                               self.voltage_limited)
             self.counters["replies"] += 1
             self._emit_messages((a, b), out)
         if handshake:
@@ -143,7 +143,8 @@ class EmulatedDevice:
     # --- one plant cycle -------------------------------------------------------------------------
     def _cut_if_disabled(self) -> None:
         """The amplifiers output 0 V at once whenever the firmware is not ENABLED."""
-        if not self.firmware.enabled:
+        if self.firmware.state != _ENABLED and (self._applied.any() or self._target.any()
+                                                or self._delay_line.any()):
             self._target[:] = 0.0
             self._applied[:] = 0.0
             self._delay_line[:] = 0.0
@@ -157,21 +158,26 @@ class EmulatedDevice:
     def _step(self, now: float, out: list[Outgoing]) -> None:
         fw = self.firmware
         self._cut_if_disabled()
+        # the delay line is a ring of latency + 1 rows: write this cycle's target, apply the
+        # one written `latency` cycles ago
         line = self._delay_line
-        if self.latency:
-            line[1:] = line[:-1]
-        line[0] = self._target
-        mask = self.plant.step(line[self.latency])
+        rows = self.latency + 1
+        k = self.cycle % rows
+        line[k] = self._target
+        mask = self.plant.step(line[(k - self.latency) % rows])
         self._applied[:] = self.plant.u_applied
+        limited = self.voltage_limited
         for i in range(4):
-            self.voltage_limited[i] = bool(mask >> i & 1)
+            limited[i] = bool(mask >> i & 1)
         self.counters["cycles"] += 1
         detected = self._sample()
-        causes = (Fault.ENCODER if detected else Fault.NONE) | (Fault.BUS if self.faults.bus_off else Fault.NONE)
-        if detected and not fw.faults & Fault.ENCODER:
-            axes = [i for i, bad in enumerate(self.encoder_fault) if bad]
-            self._emit_messages(fw.latch(Fault.ENCODER, f"encoder reading invalid on axis {axes}", now), out)
-        fw.active_causes = causes
+        bus_off = self.faults.bus_off
+        if detected or bus_off or fw.active_causes:
+            causes = (Fault.ENCODER if detected else Fault.NONE) | (Fault.BUS if bus_off else Fault.NONE)
+            if detected and not fw.faults & Fault.ENCODER:
+                axes = [i for i, bad in enumerate(self.encoder_fault) if bad]
+                self._emit_messages(fw.latch(Fault.ENCODER, f"encoder reading invalid on axis {axes}", now), out)
+            fw.active_causes = causes
         self._emit_messages(fw.tick(now, self.plant_time), out)
         silent = self.faults.silent
         if self._was_silent and not silent:
@@ -179,10 +185,7 @@ class EmulatedDevice:
         self._was_silent = silent
 
     def _sample(self) -> bool:
-        p = self._true_pos
-        p[0] = self.plant.waist_motor_angle()
-        p[1:] = self.plant.extensions()
-        self.reading = self.encoders.read(p).copy()
+        self.reading = self.encoders.read(self.plant.encoder_view)
         self.encoder_fault = [False] * 4
         return self.faults.apply_to_reading(self.reading, self.encoder_fault)
 
@@ -212,7 +215,7 @@ class EmulatedDevice:
             "qd": self.plant.qd.tolist(),
             "extension_m": self.plant.extensions().tolist(),
             "wrist_m": self.plant.wrist_output()[:3].tolist(),
-            "encoder_reading": self.reading.tolist(),
+            "encoder_reading": list(self.reading),
             "encoder_fault": list(self.encoder_fault),
             "cycles": self.cycle,
             "plant_time_s": self.plant_time,

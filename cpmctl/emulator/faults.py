@@ -108,6 +108,8 @@ class FaultInjector:
     def begin_cycle(self, cycle: int, last_reading: np.ndarray) -> list[ActiveFault]:
         """Start faults due at ``cycle`` and end cycle-based ones that have run out.
         Returns the faults that started (the device reacts to bus_off and detected encoders)."""
+        if not self.faults:
+            return []
         started = []
         keep = []
         for f in self.faults:
@@ -128,6 +130,8 @@ class FaultInjector:
         return started
 
     def _active(self, kind: str, direction: str | None = None) -> ActiveFault | None:
+        if not self.faults:
+            return None
         for f in self.faults:
             if f.on and f.spec.kind == kind and (direction is None or f.spec.direction == direction) and f.left > 0:
                 return f
@@ -148,6 +152,8 @@ class FaultInjector:
     # --- frames ----------------------------------------------------------------------------------
     def take_in(self, frame: Frame) -> str:
         """What happens to a received frame: "pass", "ignore" (silent), "drop" or "corrupt"."""
+        if not self.faults:
+            return "pass"
         if self.silent:
             self.counters["ignored_silent"] += 1
             return "ignore"
@@ -163,6 +169,8 @@ class FaultInjector:
 
     def take_out(self, frame: Frame, cycle: int) -> list[Outgoing]:
         """The outgoing items for ``frame`` sent at ``cycle``."""
+        if not self.faults:
+            return [(SEND, frame)]
         if self.silent:
             self.counters["blocked_out"] += 1
             return []
@@ -198,6 +206,8 @@ class FaultInjector:
     def apply_to_reading(self, reading: np.ndarray, encoder_fault: list[bool]) -> bool:
         """Apply freeze/jump faults to ``reading`` (4,) in place and set ``encoder_fault`` bits.
         Returns True if a detected encoder fault is active."""
+        if not self.faults:
+            return False
         detected = False
         for f in self.faults:
             if not f.on or f.spec.kind not in _SENSOR_KINDS:

@@ -14,7 +14,7 @@ import numpy as np
 from cpmctl.config.emulator import EmulatorConfig
 from cpmctl.config.robot import RobotParams
 from cpmctl.emulator import plant_layout as X
-from cpmctl.emulator.true_dynamics import advance_k, make_work, terms_k, total_energy_k
+from cpmctl.emulator.true_dynamics import advance_k, encoder_view_k, make_work, terms_k, total_energy_k
 from cpmctl.emulator.true_params import pack_true_plant
 from cpmctl.errors import ModelError
 from cpmctl.model.actuators import actuator_maps_k
@@ -48,12 +48,14 @@ class TruePlant:
         self.u_applied = np.zeros(4)
         self.limited_mask = 0
         self.cycles = 0
+        self.encoder_view = self._work[14]  # [r_1 q_1 rad, d_2, d_3, d_4 m] after the last step
         self.reset(cfg.plant.initial_q)
 
     # --- state --------------------------------------------------------------------------------
     def reset(self, q, qd=(0.0, 0.0, 0.0, 0.0)) -> None:
         self.x[:4] = _vec4(q, "q")
         self.x[4:] = _vec4(qd, "qd")
+        encoder_view_k(self.x, self.P, self._act, self._work[14])
         self.u_applied[:] = 0.0
         self.limited_mask = 0
         self.cycles = 0
@@ -82,6 +84,7 @@ class TruePlant:
         u_arr = u if isinstance(u, np.ndarray) and u.dtype == np.float64 else np.asarray(u, dtype=np.float64)
         self.limited_mask = advance_k(self.x, u_arr, self.P, self.X, self.substeps, self.h, self._work)
         self.u_applied[:] = self._work[12]
+        self.encoder_view = self._work[14]
         self.cycles += 1
         return self.limited_mask
 

@@ -28,24 +28,37 @@ def encoder_steps(cfg: EmulatorConfig) -> np.ndarray:
     return np.array([2.0 * math.pi / counts, res, res, res])
 
 
+NOISE_BLOCK = 1024  # readings' worth of noise drawn from the generator at a time
+
+
 class EncoderModel:
     """``read(true_position) -> reading`` for the four axes, with noise and quantisation."""
 
     def __init__(self, cfg: EmulatorConfig):
-        self.steps = encoder_steps(cfg)
+        self.steps = [float(x) for x in encoder_steps(cfg)]
         s = cfg.sensors
-        self.noise_std = np.array([s.waist_noise_std, s.extension_noise_std, s.extension_noise_std,
-                                   s.extension_noise_std])
-        self._noisy = bool(np.any(self.noise_std > 0))
+        self.noise_std = [s.waist_noise_std, s.extension_noise_std, s.extension_noise_std, s.extension_noise_std]
+        self._noisy = any(x > 0 for x in self.noise_std)
         self._rng = np.random.default_rng(s.seed)
-        self._out = np.zeros(4)
+        self._noise: list[list[float]] = []
+        self._next = 0
 
-    def read(self, true_position: np.ndarray) -> np.ndarray:
-        """The (4,) reading of ``true_position`` (a view into an internal buffer)."""
-        out = self._out
-        out[:] = true_position
+    def _draw(self) -> list[float]:
+        if self._next >= len(self._noise):
+            block = self._rng.standard_normal((NOISE_BLOCK, 4)) * np.array(self.noise_std)
+            self._noise = block.tolist()
+            self._next = 0
+        row = self._noise[self._next]
+        self._next += 1
+        return row
+
+    def read(self, true_position) -> list[float]:
+        """The reading (4 floats) of ``true_position`` (4,): waist motor angle [rad], d_2..d_4 [m]."""
+        out = [float(x) for x in true_position]
         if self._noisy:
-            out += self.noise_std * self._rng.standard_normal(4)
+            noise = self._draw()
+            for i in range(4):
+                out[i] += noise[i]
         for i in range(4):
             step = self.steps[i]
             if step > 0.0:

@@ -49,6 +49,7 @@ _PI_LEN = L.PI_LEN
 _PER = L.PI_PER_LINK
 _PARENT = ACTUATOR_PARENT_LINK
 _IYY = 7  # index of Iyy in a body's pi (cpmctl.model.layout)
+_WAIST_RATIO = L.mot_index(0, L.MOT_R)
 
 
 def make_work(P: np.ndarray) -> tuple:
@@ -70,6 +71,7 @@ def make_work(P: np.ndarray) -> tuple:
         np.zeros((5, X.STATE_LEN)),  # 11 RK4 stages k1..k4 and the stage state
         np.zeros(4),  # 12 saturated voltage
         np.zeros(8),  # 13 q, q' of the stage being evaluated
+        np.zeros(4),  # 14 what the encoders see at the end: r_1 q_1 [rad], d_2..d_4 [m]
     )
 
 
@@ -174,9 +176,9 @@ def state_derivative_k(x, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, 
 @njit(cache=True)
 def advance_k(x, u, P, Xp, n_sub, h, w):
     """Integrate x over n_sub RK4 steps of h [s] with constant voltage u (clipped). Returns the
-    clip mask (bit i: axis i was limited)."""
-    pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, st, usat, qq = (
-        w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11], w[12], w[13])
+    clip mask (bit i: axis i was limited); w[14] gets the encoders' view of the final state."""
+    pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, st, usat, qq, meas = (
+        w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14])
     mask = saturate_k(u, Xp, usat)
     k1 = st[0]
     k2 = st[1]
@@ -197,7 +199,17 @@ def advance_k(x, u, P, Xp, n_sub, h, w):
         state_derivative_k(xs, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, k4)
         for i in range(n):
             x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    encoder_view_k(x, P, act, meas)
     return mask
+
+
+@njit(cache=True)
+def encoder_view_k(x, P, act, meas):
+    """meas = [r_1 q_1, d_2, d_3, d_4]: the waist motor-shaft angle and the extensions (14)."""
+    actuator_maps_k(x[0:4], P, act[0], act[1], act[2])
+    meas[0] = P[_WAIST_RATIO] * x[0]
+    for i in range(3):
+        meas[i + 1] = act[0, i]
 
 
 @njit(cache=True)
