@@ -20,6 +20,7 @@ import math
 
 from numba import njit
 
+from cpmctl.emulator import plant_layout as X
 from cpmctl.model.inertia import _add_segment_pi  # the one definition of a segment's pi
 from cpmctl.model.layout import ACT_A, ACT_BETA, ACT_L, PI_PER_LINK, act_index
 
@@ -86,3 +87,12 @@ def add_actuator_pi_and_partial_k(i, q_joint, P, housing_angle, phx, phy, m_hous
         m_rod, phx + d * ex, phy + d * ey, dd * ex + d * dex, dd * ey + d * dey,
         L * ex, L * ey, L * dex, L * dey, dpi_block,
     )
+
+
+_LAYOUT = X.LAYOUT
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The parameter layout this module's cached kernels were compiled with."""
+    return _LAYOUT

@@ -75,3 +75,12 @@ def end_stop_energy_k(P, Xp, act):
         elif d < lo:
             e += 0.5 * k * (lo - d) ** 2
     return e
+
+
+_LAYOUT = X.LAYOUT
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The parameter layout this module's cached kernels were compiled with."""
+    return _LAYOUT

@@ -13,6 +13,7 @@ import numpy as np
 
 from cpmctl.config.emulator import EmulatorConfig
 from cpmctl.config.robot import RobotParams
+from cpmctl.emulator import actuator_motion, friction, true_dynamics
 from cpmctl.emulator import plant_layout as X
 from cpmctl.emulator.true_dynamics import advance_k, encoder_view_k, make_work, terms_k, total_energy_k
 from cpmctl.emulator.true_params import pack_true_plant
@@ -31,10 +32,21 @@ def _vec4(x, what: str) -> np.ndarray:
     return a
 
 
+_layout_checked = False
+
+
+def _check_layout() -> None:
+    global _layout_checked
+    if not _layout_checked:
+        X.check_compiled_layout(actuator_motion.layout_seen_k, friction.layout_seen_k, true_dynamics.layout_seen_k)
+        _layout_checked = True
+
+
 class TruePlant:
     """The true plant: ``step(u)`` advances one control period with voltages u [V]."""
 
     def __init__(self, cfg: EmulatorConfig):
+        _check_layout()
         self.cfg = cfg
         self.P, self.X, self.params = pack_true_plant(cfg)
         self.period = cfg.firmware.control_period

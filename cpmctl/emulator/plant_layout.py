@@ -4,9 +4,16 @@
 motors; ``X`` carries what only the true plant has: the actuators' mass data for the
 extension-dependent inertia, joint friction, the stroke end stops and the voltage limit.
 Joint-indexed blocks are [waist, shoulder, elbow, wrist]; actuator blocks [shoulder, elbow, wrist].
+
+numba's on-disk cache keys a kernel on its OWN source file, so a kernel compiled against an
+older version of these indices (or of :mod:`cpmctl.model.layout`) would silently read the wrong
+entries. Each kernel module therefore compiles :data:`LAYOUT` into ``layout_seen_k`` and
+:func:`check_compiled_layout` compares it with this file at start-up.
 """
 
 from __future__ import annotations
+
+from cpmctl.model import layout as _model
 
 # actuator mass data (zero when the actuators are averaged into the links)
 HOUSING_ANGLE = 0  # (3,) housing pivot direction in the parent link's frame [rad]
@@ -32,3 +39,19 @@ X_LEN = 39
 
 # the state vector x of the integrator: [q (4) rad, q' (4) rad/s]
 STATE_LEN = 8
+
+# Every index above plus the model layout's block starts, as the kernels see them.
+LAYOUT = (HOUSING_ANGLE, HOUSING_X, HOUSING_Y, M_HOUSING, M_ROD, VARYING, F_COULOMB, F_STATIC, V_STRIBECK,
+          B_VISCOUS, V_STICK, STOP_K, STOP_C, VOLTAGE_LIMIT, X_LEN, STATE_LEN,
+          _model.PI0, _model.ACT0, _model.MOT0, _model.P_LEN, _model.GRAVITY)
+
+
+def check_compiled_layout(*layout_seen_functions) -> None:
+    """Raise ImportError if a kernel module was compiled (and cached) against other indices."""
+    for fn in layout_seen_functions:
+        seen = tuple(fn())
+        if seen != LAYOUT:
+            raise ImportError(
+                f"{fn.__module__}: numba cache compiled against another parameter layout {seen} (now "
+                f"{LAYOUT}); delete that module's __pycache__/*.nbi and *.nbc files (or NUMBA_CACHE_DIR)"
+            )

@@ -225,3 +225,12 @@ def total_energy_k(x, P, Xp, w):
             kin += 0.5 * qd[i] * M[i, j] * qd[j]
     pot = rb_potential_pi(q, P[_GEO0:_GEO1], w[0], P[L.GRAVITY])
     return kin + pot + end_stop_energy_k(P, Xp, w[5])
+
+
+_LAYOUT = X.LAYOUT
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The parameter layout this module's cached kernels were compiled with."""
+    return _LAYOUT
