@@ -8,6 +8,7 @@ preallocated arrays for ``start`` -- and never waits on anything. A bad request 
 
     status                                         the latest status snapshot
     start   [path NAME] [controller robust|state-feedback|pid] [speed M_S]
+            [trajectory_start ARC_M]               pid only: the reference's arc position at t = 0
     stop                                           controlled stop (speed ramps to 0, then HOLD)
     estop                                          0 V and firmware DISABLE, this cycle
     reset                                          leave FAULT (-> DISABLED), clear firmware faults
@@ -31,7 +32,7 @@ CONTROLLERS = {"robust": "robust", "state-feedback": "state_feedback", "state_fe
                "pid": "pid"}
 ALLOWED_KEYS: dict[str, frozenset[str]] = {
     "status": frozenset(),
-    "start": frozenset({"path", "controller", "speed"}),
+    "start": frozenset({"path", "controller", "speed", "trajectory_start"}),
     "stop": frozenset(),
     "estop": frozenset(),
     "reset": frozenset(),
@@ -108,9 +109,18 @@ class CommandParser:
         if abs(speed) > self.max_speed:
             raise CommandError(f"start: speed {speed * 1e3:g} mm/s exceeds the limit {self.max_speed * 1e3:g} mm/s")
         path = self.control.paths[path_name]
+        arc0 = req.get("trajectory_start")
+        if arc0 is not None:
+            if ctl != "pid":
+                raise CommandError("start: 'trajectory_start' applies to controller pid only (path following "
+                                   "has no time parametrisation)")
+            if isinstance(arc0, bool) or not isinstance(arc0, (int, float)) or not math.isfinite(arc0):
+                raise CommandError(f"start: 'trajectory_start' must be a finite arc position in m, got {arc0!r}")
         try:
             if ctl == "pid":
                 holder = PidTracker(self.control.model.P, path, self.control.pid_gains(float(speed)))
+                if arc0 is not None:
+                    holder.start_at(float(arc0))  # a time-indexed trajectory starts at sigma(arc0)
             else:
                 holder = PathFollower(self.control.model.P, path, self.control.tfl_gains(ctl, float(speed)))
         except CpmError as err:
