@@ -179,20 +179,27 @@ def test_friction_torque_never_does_positive_work(default_cfg):
 
 
 def test_friction_only_removes_energy_through_stick_slip(default_cfg):
-    """Free motion with the default friction (motor damping and input off): the energy never
-    rises over a period, falls by a lot, and the joints come to rest against friction."""
+    """Free motion with the default friction (motor damping and input off, undamped end stops):
+    the joints reverse (slip in both directions) and the waist comes to rest and sticks; through
+    all of it the energy never rises over a period, and it falls by a lot."""
     plant = TruePlant(conservative(default_cfg, friction=True))
     plant.reset([0.0, 0.6, -1.6, 1.0], [1.5, 0.8, -0.8, 2.0])
     prev = plant.energy()
     start = prev
     u = np.zeros(4)
+    reversals = np.zeros(4)
+    v_prev = plant.qd
     for _ in range(3000):
         plant.step(u)
         e = plant.energy()
         assert e <= prev + 1e-9 * abs(start)
         prev = e
-    assert start - prev > 1.0
+        reversals += np.sign(plant.qd) * np.sign(v_prev) < 0
+        v_prev = plant.qd
+    assert start - prev > 10.0
     assert np.all(np.isfinite(plant.x))
+    assert abs(plant.qd[0]) < 1e-9  # the waist sticks
+    assert reversals[1:].sum() >= 3  # and the pitch joints slipped back and forth
 
 
 def test_rk4_converges_at_fourth_order(default_cfg):

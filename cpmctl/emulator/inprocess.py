@@ -55,7 +55,7 @@ class InProcessEmulator:
         self.transport = transport
         self._wall = wall_clock
         if transport == "memory":
-            self.host_link, self._device_link = memory_pair(self.service)
+            self.host_link, self._device_link = memory_pair(self.service, pump_always=wall_clock)
             self.host_link.open()
         else:
             channel = f"cpm-emulator-{os.getpid()}-{next(_channels)}"

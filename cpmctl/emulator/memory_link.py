@@ -43,13 +43,18 @@ class MemoryDeviceEnd:
 
 
 class PumpedLink(Link):
-    """The controller's end of the memory pair; ``pump()`` runs before every receive."""
+    """The controller's end of the memory pair. A receive that finds nothing waiting runs
+    ``pump()`` first, if anything was sent since the last pump (or always, with
+    ``pump_always``: for an emulator whose timers run on the wall clock)."""
 
-    def __init__(self, to_host: deque, from_host: deque, pump: Callable[[], object] | None = None):
+    def __init__(self, to_host: deque, from_host: deque, pump: Callable[[], object] | None = None,
+                 pump_always: bool = False):
         super().__init__("memory:emulator")
         self._to_host = to_host
         self._from_host = from_host
         self.pump = pump
+        self.pump_always = pump_always
+        self._sent = False
 
     def _open_impl(self) -> None:
         pass
@@ -59,9 +64,11 @@ class PumpedLink(Link):
 
     def _send_impl(self, frame: Frame) -> None:
         self._from_host.append(frame)
+        self._sent = True
 
     def _recv_impl(self, timeout: float | None) -> Frame | None:
-        if not self._to_host and self.pump is not None:
+        if not self._to_host and self.pump is not None and (self._sent or self.pump_always):
+            self._sent = False
             self.pump()
         if not self._to_host:
             return None
@@ -71,11 +78,12 @@ class PumpedLink(Link):
         return item
 
 
-def memory_pair(pump: Callable[[], object] | None = None) -> tuple[PumpedLink, MemoryDeviceEnd]:
+def memory_pair(pump: Callable[[], object] | None = None, pump_always: bool = False
+                ) -> tuple[PumpedLink, MemoryDeviceEnd]:
     """(host end, device end) sharing two queues."""
     to_host: deque = deque()
     from_host: deque = deque()
-    return PumpedLink(to_host, from_host, pump), MemoryDeviceEnd(to_host, from_host)
+    return PumpedLink(to_host, from_host, pump, pump_always), MemoryDeviceEnd(to_host, from_host)
 
 
 class MemoryOutlet(Outlet):
