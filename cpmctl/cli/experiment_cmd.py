@@ -1,0 +1,118 @@
+"""`cpmctl experiment NAME`: reproduce the paper's experiments through the real pipeline.
+
+    cpmctl experiment robust-vs-state-feedback|path-vs-trajectory|robustness-sweep
+          [--emulator-config FILE] [--config FILE] [--duration S] [--json] [--plot DIR]
+          [--transport virtual|serial|slcan] [--samples N] [--seed N]
+
+--json prints one JSON object on stdout and nothing else; progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from cpmctl.errors import CommandError
+
+TRANSPORTS = ("virtual", "memory", "serial", "slcan")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    from cpmctl.experiments.suite import NAMES
+
+    p = sub.add_parser("experiment", help="reproduce the paper's experiments against the emulated plant")
+    p.add_argument("name", choices=NAMES, metavar="NAME", help=" | ".join(NAMES))
+    p.add_argument(
+        "--emulator-config",
+        default="config/emulator.yaml",
+        metavar="FILE",
+        help="the true plant (default: config/emulator.yaml)",
+    )
+    p.add_argument(
+        "--config",
+        default="config/controller.yaml",
+        metavar="FILE",
+        help="controller config (default: config/controller.yaml)",
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="seconds per run (default: the experiment's)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout, nothing else")
+    p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument(
+        "--transport",
+        choices=TRANSPORTS,
+        default="virtual",
+        help="virtual: in-process python-can virtual bus (default); memory: in-process queues; "
+        "serial/slcan: the emulator in another process on a pty",
+    )
+    p.add_argument("--samples", type=int, default=20, metavar="N", help="robustness-sweep: random plants")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="robustness-sweep: random seed")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cpmctl.experiments.suite import run_paper_experiment, run_sweep
+
+    if args.duration is not None and not args.duration > 0:
+        raise CommandError(f"--duration must be > 0 s, got {args.duration:g}")
+    if args.samples < 1:
+        raise CommandError(f"--samples must be >= 1, got {args.samples}")
+    progress = not args.quiet
+    if args.name == "robustness-sweep":
+        out = run_sweep(
+            args.config,
+            args.emulator_config,
+            args.samples,
+            args.duration,
+            args.transport,
+            args.seed,
+            args.plot,
+            progress,
+        )
+    else:
+        out = run_paper_experiment(
+            args.name, args.config, args.emulator_config, args.duration, args.transport, args.plot, progress
+        )
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        _table(out)
+    return 0
+
+
+ROWS = (
+    "transversal_max_mm",
+    "transversal_rms_mm",
+    "psi_max_deg",
+    "speed_rms_error_mm_s",
+    "inside_cylinder_max_mm",
+    "voltage_rms_V",
+    "voltage_max_V",
+    "voltage_tv_V_per_s",
+    "faults",
+    "missed_cycles",
+    "cycles",
+)
+
+
+def _table(out: dict) -> None:
+    runs = out["runs"]
+    print(f"experiment {out['experiment']}")
+    if out["experiment"] == "robustness-sweep":
+        print(f"robust within 3 mm: {100 * out['robust_within_3mm_fraction']:.0f} % of {out['samples']} plants")
+        for name, r in runs.items():
+            p = r["percentiles"]["transversal_max_mm"]
+            print(
+                f"  {name:16s} transversal max mm: p50 {p['p50']:.3f}  p90 {p['p90']:.3f}  max {p['max']:.3f}"
+                f"  faulted runs {r['faulted_runs']}"
+            )
+    else:
+        names = list(runs)
+        print(f"{'metric':26s}" + "".join(f"{n:>18s}" for n in names))
+        for key in ROWS:
+            vals = [runs[n].get(key) for n in names]
+            print(f"{key:26s}" + "".join(f"{v:18.3f}" if isinstance(v, float) else f"{v!s:>18s}" for v in vals))
+    for f in out.get("figures", []):
+        print(f"figure: {f}")

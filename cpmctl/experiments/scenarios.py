@@ -1,0 +1,67 @@
+"""The experiments of the paper (Sec. V) and the robustness sweep, as data.
+
+Start poses are given in the circle's own frame: (radial offset beyond r, angle theta, offset
+along the plane normal Y_c3), so a reader can see how far off the path each run starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    name: str  # the RUN key of the JSON contract
+    controller: str  # robust | state-feedback | pid (the daemon's start command)
+    trajectory_start: float | None = None  # PID only: reference arc position at t = 0 [m]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    path: str  # a named path of controller.yaml
+    runs: tuple[RunSpec, ...]
+    duration_s: float  # default run length [s]
+    settle_s: float  # converged metrics use t >= settle_s (<= 3 s)
+    start_radial_m: float  # start beyond the circle, radially [m]
+    start_theta_rad: float  # start angle in the circle frame [rad]
+    start_normal_m: float  # start off the plane, along Y_c3 [m]
+    speed_m_s: float = 0.1  # eta_2^2ref
+    # A wider path-deviation bound than controller.yaml's, for BOTH runs, where a run is meant to
+    # leave the path (the PID cutting across); the daemon would otherwise stop it, rightly.
+    deviation_limit_m: float | None = None
+
+
+EXPERIMENTS = {
+    # Fig. 3: the vertical circle, the same K for both runs; only the robust terms differ.
+    "robust-vs-state-feedback": Experiment(
+        name="robust-vs-state-feedback",
+        path="paper-fig3",
+        runs=(RunSpec("robust", "robust"), RunSpec("state_feedback", "state-feedback")),
+        duration_s=10.0,
+        settle_s=2.0,
+        start_radial_m=0.02,
+        start_theta_rad=0.0,
+        start_normal_m=0.01,
+    ),
+    # Figs. 4-6: the horizontal circle, a large initial error: the wrist starts 60 mm outside the
+    # cylinder and 30 mm above the plane at theta = pi. The trajectory tracker's time
+    # parametrisation starts where the parametrisation does, at sigma(0) (theta = 0), on the
+    # far side, as a time-indexed trajectory does; path following needs no such choice.
+    "path-vs-trajectory": Experiment(
+        name="path-vs-trajectory",
+        path="paper-fig4",
+        runs=(RunSpec("path_following", "robust"), RunSpec("pid_tracking", "pid", trajectory_start=0.0)),
+        duration_s=10.0,
+        settle_s=3.0,
+        start_radial_m=0.06,
+        start_theta_rad=3.141592653589793,
+        start_normal_m=0.03,
+        deviation_limit_m=0.25,
+    ),
+}
+
+# The sweep runs the Fig. 3 set-up on random true plants.
+SWEEP_BASE = "robust-vs-state-feedback"
+SWEEP_RANGE = 0.40  # every plant parameter within +-40 % of nominal
+SWEEP_FRICTION = (0.5, 2.0)  # friction scaled by a factor in this range

@@ -1,0 +1,112 @@
+"""The three experiments of issue 7 as functions returning the JSON contract:
+
+{"experiment": NAME, "runs": {RUN: METRICS, ...}, ...}
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cpmctl.config.control import load_control
+from cpmctl.config.controller import load_controller
+from cpmctl.config.emulator import EmulatorConfig, load_emulator
+from cpmctl.config.runtime import runtime_sections
+from cpmctl.errors import CpmError
+from cpmctl.experiments.runner import circle_of, run_once, stderr_progress
+from cpmctl.experiments.scenarios import EXPERIMENTS, SWEEP_BASE, SWEEP_FRICTION, SWEEP_RANGE
+from cpmctl.experiments.sweep import random_plant, summarise
+
+NAMES = (*EXPERIMENTS, "robustness-sweep")
+SWEEP_METRICS = (
+    "transversal_max_mm",
+    "transversal_rms_mm",
+    "psi_max_deg",
+    "speed_rms_error_mm_s",
+    "voltage_tv_V_per_s",
+    "voltage_rms_V",
+    "faults",
+)
+
+
+def run_paper_experiment(
+    name, controller_cfg, emulator_cfg, duration=None, transport="virtual", plot_dir=None, progress=True
+) -> dict:
+    exp = EXPERIMENTS[name]
+    control = load_control(controller_cfg)
+    rt = runtime_sections(load_controller(controller_cfg))
+    emu: EmulatorConfig = load_emulator(emulator_cfg)
+    duration = exp.duration_s if duration is None else duration
+    if duration <= min(exp.settle_s, 3.0):
+        raise CpmError(f"--duration {duration:g} s must be longer than the settle time {exp.settle_s:g} s")
+    runs, traces = {}, {}
+    for spec in exp.runs:
+        prog = stderr_progress(f"{name}/{spec.name}") if progress else None
+        runs[spec.name], traces[spec.name] = run_once(control, rt, emu, exp, spec, duration, transport, prog)
+    out = {
+        "experiment": name,
+        "runs": runs,
+        "path": exp.path,
+        "speed_mm_s": 1e3 * exp.speed_m_s,
+        "transport": transport,
+        "emulator_config": emulator_cfg,
+        "controller_config": controller_cfg,
+        "supervisor_overrides": {} if exp.deviation_limit_m is None else {"deviation_limit_m": exp.deviation_limit_m},
+    }
+    if plot_dir:
+        from cpmctl.experiments.plots import plot_runs
+
+        out["figures"] = plot_runs(name, circle_of(control, exp.path), traces, plot_dir)
+    return out
+
+
+def run_sweep(
+    controller_cfg, emulator_cfg, samples=20, duration=None, transport="virtual", seed=0, plot_dir=None, progress=True
+) -> dict:
+    exp = EXPERIMENTS[SWEEP_BASE]
+    control = load_control(controller_cfg)
+    rt = runtime_sections(load_controller(controller_cfg))
+    base = load_emulator(emulator_cfg)
+    duration = exp.duration_s if duration is None else duration
+    rng = np.random.default_rng(seed)
+    per_run: dict[str, dict[str, list]] = {s.name: {m: [] for m in SWEEP_METRICS} for s in exp.runs}
+    draws_all = []
+    from cpmctl.emulator.stability import check_friction_stability
+
+    for i in range(samples):
+        cfg, draws = random_plant(base, rng)
+        check_friction_stability(cfg)
+        draws_all.append(draws)
+        for spec in exp.runs:
+            prog = stderr_progress(f"sweep {i + 1}/{samples} {spec.name}") if progress else None
+            m, _ = run_once(control, rt, cfg, exp, spec, duration, transport, prog)
+            for key in SWEEP_METRICS:
+                per_run[spec.name][key].append(m[key])
+    runs = {}
+    for name, lists in per_run.items():
+        runs[name] = {
+            **lists,
+            "percentiles": {k: summarise(v) for k, v in lists.items() if k != "faults"},
+            "faulted_runs": int(sum(1 for f in lists["faults"] if f)),
+        }
+    robust = per_run["robust"]
+    ok = [mx <= 3.0 and f == 0 for mx, f in zip(robust["transversal_max_mm"], robust["faults"], strict=True)]
+    out = {
+        "experiment": "robustness-sweep",
+        "runs": runs,
+        "samples": samples,
+        "seed": seed,
+        "parameter_range": SWEEP_RANGE,
+        "friction_scale": list(SWEEP_FRICTION),
+        "robust_within_3mm_fraction": float(np.mean(ok)) if ok else 0.0,
+        "draws": draws_all,
+        "path": exp.path,
+        "transport": transport,
+        "emulator_config": emulator_cfg,
+    }
+    if plot_dir:
+        from cpmctl.experiments.plots import plot_sweep
+
+        out["figures"] = plot_sweep(
+            "robustness-sweep", {k: v["transversal_max_mm"] for k, v in per_run.items()}, plot_dir
+        )
+    return out
