@@ -55,7 +55,7 @@ class EmulatedDevice:
         self.reading = [0.0] * 4  # the newest encoder reading (protocol axes)
         self.encoder_fault = [False] * 4
         self.voltage_limited = [False] * 4
-        self.counters = {"cycles": 0, "rx_frames": 0, "tx_frames": 0, "replies": 0, "late_periods": 0}
+        self.counters = {"rx_frames": 0, "tx_frames": 0, "replies": 0, "late_periods": 0}
         self._t0: float | None = None  # real-time: wall time of plant time 0
         self._was_silent = False
         self._sample()
@@ -169,7 +169,6 @@ class EmulatedDevice:
         limited = self.voltage_limited
         for i in range(4):
             limited[i] = bool(mask >> i & 1)
-        self.counters["cycles"] += 1
         detected = self._sample()
         bus_off = self.faults.bus_off
         if detected or bus_off or fw.active_causes:
