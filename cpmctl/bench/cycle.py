@@ -174,6 +174,7 @@ def run_realtime(
         "realtime_seconds": seconds,
         "realtime_transport": transport,
         "realtime_mode_at_end": st.get("mode"),
+        "realtime_faults": [f.get("code") for f in st.get("faults", []) if isinstance(f, dict)],
     }
 
 
