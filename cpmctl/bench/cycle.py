@@ -111,11 +111,16 @@ def run_realtime(
     emulator_config: str | os.PathLike | None = None,
     transport: str = "serial",
     ready_timeout: float = 180.0,
+    fifo_priority: int | None = None,
 ) -> dict:
     """Run daemon + emulator processes for ``seconds`` of path following; the daemon's loop stats.
 
     ``transport``: ``serial`` (COBS frames on the pty) or ``slcan`` (the emulator is an slcan
-    adapter on the pty; the daemon uses python-can's slcan interface).
+    adapter on the pty; the daemon uses python-can's slcan interface). ``fifo_priority``: run the
+    daemon's loop SCHED_FIFO at this priority with mlockall (a temporary copy of the config with
+    ``loop.realtime`` set; needs the permission, see systemd/cpmctl.service). Default: as
+    configured (off in the repository's config). The emulator process then runs SCHED_FIFO one
+    priority below.
     """
     from cpmctl import ipc
 
@@ -131,6 +136,8 @@ def run_realtime(
         cli = [sys.executable, "-m", "cpmctl"]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         env.pop("NOTIFY_SOCKET", None)
+        if fifo_priority is not None:
+            ctl_path = _realtime_config(ctl_path, f"{tmp}/controller.yaml", fifo_priority)
         link_args = ["--transport", "serial", "--port", link]
         if transport == "slcan":
             link_args = ["--transport", "can", "--can-interface", "slcan", "--can-channel", link]
@@ -141,6 +148,8 @@ def run_realtime(
                 env, f"{tmp}/emulator.log", "the emulator",
             )
             procs.append(emu)
+            if fifo_priority is not None:  # the emulator stands in for firmware: it must not be starved either
+                _set_fifo(emu.popen.pid, max(1, fifo_priority - 1))
             _wait_for(lambda: os.path.exists(link) and os.path.exists(emu_sock), 60.0, emu)
             _log(f"emulator up on {transport}; starting the daemon")
             daemon = _Proc(
@@ -175,7 +184,31 @@ def run_realtime(
         "realtime_transport": transport,
         "realtime_mode_at_end": st.get("mode"),
         "realtime_faults": [f.get("code") for f in st.get("faults", []) if isinstance(f, dict)],
+        "realtime_sched": "fifo" if fifo_priority is not None else "as configured",
+        "realtime_applied": (st.get("daemon") or {}).get("realtime"),
     }
+
+
+def _set_fifo(pid: int, priority: int) -> None:
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as err:
+        _log(f"emulator left at normal scheduling: {err.strerror or err}")
+
+
+def _realtime_config(src: str, dst: str, priority: int) -> str:
+    """A copy of controller.yaml at dst with loop.realtime on (model path made absolute)."""
+    import yaml
+
+    from cpmctl.config.yamlio import resolve_relative
+
+    data = yaml.safe_load(Path(src).read_text())
+    data["model"] = resolve_relative(src, data["model"])
+    loop = data.setdefault("loop", {}) or {}
+    data["loop"] = loop
+    loop["realtime"] = {**(loop.get("realtime") or {}), "sched_fifo": True, "priority": int(priority), "mlockall": True}
+    Path(dst).write_text(yaml.safe_dump(data, sort_keys=False))
+    return dst
 
 
 class _Proc:

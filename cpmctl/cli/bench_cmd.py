@@ -48,6 +48,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE", default=None, help="controller.yaml (default: the repository's)")
     p.add_argument("--emulator-config", metavar="FILE", default=None, help="emulator.yaml (default: the repository's)")
     p.add_argument("--transport", choices=("serial", "slcan"), default="serial", help="real-time run's link")
+    p.add_argument("--fifo", type=int, metavar="PRIO", default=None,
+                   help="real-time run with the daemon's loop SCHED_FIFO at PRIO + mlockall (opt-in; needs permission)")
     p.set_defaults(run=run)
 
 
@@ -113,9 +115,8 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
     if part == "cycle":
         n, warm = (1000, 200) if args.quick else (10000, 1000)
         return cyc.run_cycle(cycles=n, warmup=warm, controller_config=args.config, emulator_config=args.emulator_config)
-    return cyc.run_realtime(
-        seconds=seconds, controller_config=args.config, emulator_config=args.emulator_config, transport=args.transport
-    )
+    return cyc.run_realtime(seconds=seconds, controller_config=args.config, emulator_config=args.emulator_config,
+                            transport=args.transport, fifo_priority=args.fifo)
 
 
 def _print_table(result: dict) -> None:
