@@ -62,6 +62,11 @@ class TruePlant:
         self.cycles = 0
         self.encoder_view = self._work[14]  # [r_1 q_1 rad, d_2, d_3, d_4 m] after the last step
         self.reset(cfg.plant.initial_q)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load (or compile) the period kernel now, on a scratch state, not in the first cycle."""
+        advance_k(self.x.copy(), np.zeros(4), self.P, self.X, self.substeps, self.h, make_work(self.P))
 
     # --- state --------------------------------------------------------------------------------
     def reset(self, q, qd=(0.0, 0.0, 0.0, 0.0)) -> None:
