@@ -122,6 +122,16 @@ def test_writer_that_cannot_open_its_file_fails_start_clearly(tmp_path):
         TelemetryWriter(csv_path=tmp_path / "a_directory.csv").start()
 
 
+def test_a_non_contiguous_record_is_counted_not_raised(tmp_path):
+    path = tmp_path / "bad.csv"
+    rows = np.stack([_rec(0), _rec(1)], axis=1)  # columns of this are strided views
+    with TelemetryWriter(csv_path=path, lossless=True) as w:
+        assert w.offer(rows[:, 0]) is False
+        assert w.offer(_rec(2)) is True
+    assert (w.bad_records, w.dropped, w.queued) == (1, 1, 1)
+    assert np.genfromtxt(path, delimiter=",", names=True, ndmin=1)["cycle"].tolist() == [2]
+
+
 def test_offer_before_start_is_a_drop():
     w = TelemetryWriter(csv_path="/nonexistent/never.csv")
     assert w.offer(_rec(0)) is False and w.dropped == 1

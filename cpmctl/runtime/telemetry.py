@@ -116,6 +116,7 @@ class TelemetryWriter:
         self.offered = 0  # records given to offer()
         self.queued = 0  # records written to the pipe
         self.dropped = 0  # records lost: queue full, or the writer gone
+        self.bad_records = 0  # offers that were not a contiguous buffer (counted in dropped too)
         self.capacity_records = 0  # the pipe's real capacity in records (known after start)
         self._fd: int | None = None
         self._proc: subprocess.Popen | None = None
@@ -209,6 +210,10 @@ class TelemetryWriter:
         except OSError:  # EPIPE: the writer died; keep counting, never raise into the loop
             self.dropped += 1
             self._dead = True
+            return False
+        except (BufferError, TypeError, ValueError):  # not a contiguous float64 record: a caller bug
+            self.dropped += 1
+            self.bad_records += 1
             return False
         self.queued += 1
         return True
