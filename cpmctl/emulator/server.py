@@ -137,9 +137,11 @@ class EmulatorServer:
             frame = self._recv(max(0.0, min(wait, TIMER_PERIOD)))
             with self.lock:
                 n = 0
-                while frame is not None and n < MAX_FRAMES_PER_PASS:
+                while frame is not None:
                     self._send(dev.receive(frame, time.monotonic()))
                     n += 1
+                    if n >= MAX_FRAMES_PER_PASS:  # let the timers run; the rest waits in the link
+                        break
                     frame = self._recv(0.0)
                 self._send(dev.update(time.monotonic()))
 
