@@ -30,8 +30,6 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-import numpy as np
-
 from cpmctl.config.emulator import FaultSpec
 from firmware_protocol import Frame, MsgId
 
@@ -105,7 +103,7 @@ class FaultInjector:
         self._delayed.clear()
         return held
 
-    def begin_cycle(self, cycle: int, last_reading: np.ndarray) -> list[ActiveFault]:
+    def begin_cycle(self, cycle: int, last_reading: list[float]) -> list[ActiveFault]:
         """Start faults due at ``cycle`` and end cycle-based ones that have run out.
         Returns the faults that started (the device reacts to bus_off and detected encoders)."""
         if not self.faults:
@@ -203,8 +201,8 @@ class FaultInjector:
         return [(SEND, f) for f in due]
 
     # --- encoders --------------------------------------------------------------------------------
-    def apply_to_reading(self, reading: np.ndarray, encoder_fault: list[bool]) -> bool:
-        """Apply freeze/jump faults to ``reading`` (4,) in place and set ``encoder_fault`` bits.
+    def apply_to_reading(self, reading: list[float], encoder_fault: list[bool]) -> bool:
+        """Apply freeze/jump faults to ``reading`` (4 floats) in place and set ``encoder_fault`` bits.
         Returns True if a detected encoder fault is active."""
         if not self.faults:
             return False
