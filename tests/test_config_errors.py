@@ -92,6 +92,13 @@ def test_bad_robot_file(tmp_path, what, key, value, expected):
     assert info.value.file == str(bad)
 
 
+def test_unsigned_exponent_gets_a_hint(tmp_path):
+    bad = tmp_path / "cpm.yaml"
+    bad.write_text(GOOD.read_text().replace("voltage_limit: 24.0", "voltage_limit: 2.4e1"))
+    with pytest.raises(ConfigError, match=r"voltage_limit: must be a number, got a string '2.4e1' \(YAML 1.1"):
+        load_robot(str(bad))
+
+
 def test_yaml_syntax_error_names_line(tmp_path):
     bad = tmp_path / "cpm.yaml"
     bad.write_text("geometry:\n  d1: [0.2\n")

@@ -80,6 +80,14 @@ def _flatten(v: Any) -> list[Any]:
     return [v]
 
 
+def _looks_numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:g}"
@@ -108,7 +116,10 @@ def _type_name(v: Any) -> str:
 def _scalar(ctx: _Ctx, path: str, tp: type, v: Any) -> Any:
     if tp is float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            ctx.fail(path, f"must be a number, got {_type_name(v)} {v!r}")
+            hint = ""
+            if isinstance(v, str) and _looks_numeric(v):
+                hint = " (YAML 1.1 reads an exponent without a sign as text: write e.g. 5.0e+7)"
+            ctx.fail(path, f"must be a number, got {_type_name(v)} {v!r}{hint}")
         f = float(v)
         if not math.isfinite(f):
             ctx.fail(path, f"must be finite, got {v!r}")
