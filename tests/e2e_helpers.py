@@ -82,7 +82,7 @@ def log_of(p: subprocess.Popen) -> str:
         return ""
 
 
-def wait_for(pred, timeout: float, what: str, proc: subprocess.Popen | None = None, every: float = 0.02):
+def wait_for(pred, timeout: float, what: str, proc: subprocess.Popen | None = None, every: float = 0.05):
     """Poll ``pred()`` until it returns a truthy value; AssertionError naming ``what`` otherwise."""
     t_end = time.monotonic() + timeout
     last_err = None
@@ -104,10 +104,20 @@ def status(sock: str) -> dict:
     return ipc.request(str(sock), {"cmd": "status"}, timeout=5.0)
 
 
+def _nice() -> None:
+    os.nice(10)  # a CLI start-up (~1 s of imports) must not starve the 1 kHz processes
+
+
 def cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    """One ``cpmctl`` command, as the operator runs it (at a lower CPU priority than the loops)."""
     env = dict(os.environ)
     env.pop("NOTIFY_SOCKET", None)
-    return subprocess.run([PY, "-m", "cpmctl", *args], capture_output=True, text=True, timeout=timeout, env=env)
+    return subprocess.run([PY, "-m", "cpmctl", *args], capture_output=True, text=True, timeout=timeout, env=env,
+                          preexec_fn=_nice)
+
+
+def cli_popen(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen([PY, "-m", "cpmctl", *args], preexec_fn=_nice, **kw)
 
 
 # --- the emulator ----------------------------------------------------------------------------------
@@ -126,12 +136,23 @@ def start_emulator(procs: Procs, transport: str = "serial", name: str = "emu",
 # --- the daemon -------------------------------------------------------------------------------------
 def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     """A controller.yaml for the test: the repo's, with the model path made absolute, the state
-    directory in ``tmp``, a lighter spin (a shared machine) and ``sections`` merged in."""
+    directory in ``tmp``, settings for a shared machine (below) and ``sections`` merged in."""
     with open(CONFIG / "controller.yaml") as fh:
         data = yaml.safe_load(fh)
     data["model"] = str(CONFIG / "cpm.yaml")
     data["state_dir"] = str(tmp / f"{name}-state")
-    data["loop"]["spin_us"] = 100.0
+    # A shared 2-core machine runs the emulator, the daemon and other work: no spinning, and
+    # limits that tolerate a descheduled process (the checks themselves are tested in-process).
+    data["loop"]["spin_us"] = 0.0
+    data["loop"]["max_consecutive_misses"] = 1000
+    data["safety"]["stale_cycles"] = 200
+    data["transport"]["watchdog_timeout"] = 0.5
+    # A descheduled real-time emulator answers the commands queued meanwhile with its last sample,
+    # then catches up several plant periods at once, so one reply can carry many periods of motion
+    # (real firmware samples on each command). The rate checks are tested in-process; here they
+    # are widened so that a starved emulator is not taken for a broken encoder.
+    data["estimator"]["max_extension_rate"] = 5.0
+    data["estimator"]["max_waist_rate"] = 50.0
     for key, value in sections.items():
         if isinstance(value, dict):
             data[key] = {**data.get(key, {}), **value}

@@ -298,3 +298,23 @@ def test_heartbeat_at_ten_hertz(control):
     n0 = sum(isinstance(m, Heartbeat) for _, m in fw.sent)
     run(ctl, fw, 1000)
     assert sum(isinstance(m, Heartbeat) for _, m in fw.sent) - n0 == 10
+
+
+def test_start_is_refused_outside_the_soft_limits_but_hold_and_jog_back_work(control):
+    q = Q0.copy()
+    q[1] = control.model.joint_limits[1, 0] - 0.02  # sagged below the shoulder's limit
+    fw = FirmwareDouble(reading_of(control.model, q))
+    fw.open()
+    ctl = Controller(control, RuntimeSections(), fw)
+    ctl.handshake(sleep=lambda s: None)
+    r = ctl.request({"cmd": "start", "path": "paper-fig3"})
+    assert not r["ok"] and r["kind"] == "refused" and "shoulder joint q2" in r["error"]
+    assert ctl.request({"cmd": "hold"})["ok"]
+    run(ctl, fw, 20)
+    assert ctl.modes.mode == Mode.HOLD and not ctl.faults
+    assert ctl.request({"cmd": "jog", "joint": 2, "velocity": -0.1})["ok"]  # outward: the jog does not move
+    run(ctl, fw, 50)
+    assert ctl.q_ref[1] == pytest.approx(q[1], abs=2e-6)
+    assert ctl.request({"cmd": "jog", "joint": 2, "velocity": 0.1})["ok"]  # inward: it moves
+    run(ctl, fw, 50)
+    assert ctl.q_ref[1] > q[1] + 0.004

@@ -112,3 +112,21 @@ def test_controlled_stop_only_where_sensors_and_actuators_are_trusted():
     assert FaultCode.FIRMWARE_FAULT not in CONTROLLED_STOP
     assert FaultCode.LOOP_OVERRUN not in CONTROLLED_STOP
     assert FaultCode.PATH_DEVIATION in CONTROLLED_STOP
+
+
+def test_hold_entered_outside_the_limits_tolerates_that_pose_and_ratchets_back_in(sup, model):
+    lo = model.joint_limits[1, 0]
+    q = np.mean(model.joint_limits, axis=1)
+    d = model.actuator_extension(q)
+    q[1] = lo - 0.03  # the shoulder sagged below its limit while disabled
+    sup.allow_from(q, d)
+    assert sup.limits(q, d, 0.0) is None  # holding there is allowed
+    q[1] = lo - 0.035
+    assert sup.limits(q, d, 0.0) is None  # within the 10 mrad allowance
+    q[1] = lo - 0.041
+    assert sup.limits(q, d, 0.0).code == FaultCode.JOINT_LIMIT  # further out: fault
+    q[1] = lo + 0.05  # jogged back inside ...
+    assert sup.limits(q, d, 0.0) is None
+    q[1] = lo - 0.005  # ... and now the soft limit holds again
+    assert sup.limits(q, d, 0.0).code == FaultCode.JOINT_LIMIT
+    assert "shoulder joint q2" in sup.outside(q)

@@ -209,6 +209,9 @@ class Controller:
         if name == "start":
             if mode not in (Mode.DISABLED, Mode.HOLD):
                 return self._refuse(f"start: refused in {mode.name}; stop first")
+            outside = self.sup.outside(self.est.q)
+            if outside:
+                return self._refuse(f"start: {outside}; jog it back inside first")
             return self._start(cmd.run, now)
         if name == "jog":
             return self._jog(cmd, now)
@@ -227,6 +230,10 @@ class Controller:
         if old not in ACTIVE and new in ACTIVE:
             self.fw.command(CommandCode.ENABLE)
             self.enabled_at = now
+        if new in ON_PATH:
+            self.sup.strict()
+        elif new in (Mode.HOLD, Mode.JOG) and old not in (Mode.HOLD, Mode.JOG):
+            self.sup.allow_from(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4])
         if old == Mode.JOG and new != Mode.JOG:
             self.jog.end()
         if new not in ON_PATH:

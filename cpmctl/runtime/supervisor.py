@@ -31,6 +31,27 @@ from cpmctl.model.layout import ACT_DMAX, ACT_DMIN, act_index
 
 JOINT_NAMES = ("waist", "shoulder", "elbow", "wrist")
 ACTUATOR_NAMES = ("shoulder", "elbow", "wrist")
+LIMIT_ALLOWANCE = 0.01  # rad: how much further out than at entry a joint may go in HOLD / JOG
+STROKE_ALLOWANCE = 0.0005  # m: the same for an actuator extension
+
+
+def _widen(allow_lo, allow_hi, lo, hi, x, allowance) -> None:
+    for i in range(len(x)):
+        allow_lo[i] = min(lo[i], x[i] - allowance)
+        allow_hi[i] = max(hi[i], x[i] + allowance)
+
+
+def _check(allow_lo, allow_hi, lo, hi, x, allowance) -> int:
+    """Ratchet widened limits in as x moves back inside (never out again); the first index
+    outside, or -1."""
+    for i in range(len(x)):
+        if allow_lo[i] < lo[i]:
+            allow_lo[i] = max(allow_lo[i], min(lo[i], x[i] - allowance))
+        if allow_hi[i] > hi[i]:
+            allow_hi[i] = min(allow_hi[i], max(hi[i], x[i] + allowance))
+        if not allow_lo[i] <= x[i] <= allow_hi[i]:
+            return i
+    return -1
 
 
 class FaultCode(IntEnum):
@@ -78,9 +99,15 @@ class Supervisor:
         tol = cfg.joint_limit_tolerance
         self.q_lo = np.asarray(joint_limits, dtype=float)[:, 0] - tol
         self.q_hi = np.asarray(joint_limits, dtype=float)[:, 1] + tol
+        # the limits in force: the soft limits, or (HOLD / JOG entered outside them) widened to
+        # the pose at entry and ratcheted back in as the joint returns (see allow_from)
+        self.allow_lo = self.q_lo.copy()
+        self.allow_hi = self.q_hi.copy()
         m = cfg.stroke_margin
         self.d_lo = np.array([P[act_index(k, ACT_DMIN)] + m for k in range(3)])
         self.d_hi = np.array([P[act_index(k, ACT_DMAX)] - m for k in range(3)])
+        self.allow_d_lo = self.d_lo.copy()
+        self.allow_d_hi = self.d_hi.copy()
         self.stale = 0  # consecutive cycles without a fresh encoder sample
         self.bus_errors = 0
         self.armed = False  # path-deviation check armed
@@ -102,20 +129,43 @@ class Supervisor:
         return None
 
     # --- soft limits ----------------------------------------------------------------------------
-    def limits(self, q: np.ndarray, d: np.ndarray, now: float) -> FaultRecord | None:
-        """q (4,) against the soft joint limits, d (3,) against the stroke less the margin."""
+    def allow_from(self, q: np.ndarray, d: np.ndarray) -> None:
+        """HOLD or JOG begins at (q, d), possibly outside the soft limits (e.g. the arm sagged
+        while disabled): tolerate that excursion, not a larger one, so the operator can jog back."""
+        _widen(self.allow_lo, self.allow_hi, self.q_lo, self.q_hi, q, LIMIT_ALLOWANCE)
+        _widen(self.allow_d_lo, self.allow_d_hi, self.d_lo, self.d_hi, d, STROKE_ALLOWANCE)
+
+    def strict(self) -> None:
+        """The soft limits exactly (path modes)."""
+        self.allow_lo[:] = self.q_lo
+        self.allow_hi[:] = self.q_hi
+        self.allow_d_lo[:] = self.d_lo
+        self.allow_d_hi[:] = self.d_hi
+
+    def outside(self, q: np.ndarray) -> str | None:
+        """A line naming the first joint outside the soft limits, or None."""
         for i in range(4):
             if not self.q_lo[i] <= q[i] <= self.q_hi[i]:
-                return FaultRecord(
-                    FaultCode.JOINT_LIMIT,
-                    f"{JOINT_NAMES[i]} joint q{i + 1} = {q[i]:.4f} rad is outside the soft limits "
-                    f"[{self.q_lo[i]:.4f}, {self.q_hi[i]:.4f}] rad", now)
-        for k in range(3):
-            if not self.d_lo[k] <= d[k] <= self.d_hi[k]:
-                return FaultRecord(
-                    FaultCode.STROKE_LIMIT,
-                    f"{ACTUATOR_NAMES[k]} actuator extension {d[k] * 1e3:.3f} mm is outside the soft stroke "
-                    f"[{self.d_lo[k] * 1e3:.3f}, {self.d_hi[k] * 1e3:.3f}] mm", now)
+                return (f"{JOINT_NAMES[i]} joint q{i + 1} = {q[i]:.4f} rad is outside the soft limits "
+                        f"[{self.q_lo[i]:.4f}, {self.q_hi[i]:.4f}] rad")
+        return None
+
+    def limits(self, q: np.ndarray, d: np.ndarray, now: float) -> FaultRecord | None:
+        """q (4,) against the joint limits in force, d (3,) against the stroke less the margin."""
+        lo, hi = self.allow_lo, self.allow_hi
+        i = _check(lo, hi, self.q_lo, self.q_hi, q, LIMIT_ALLOWANCE)
+        if i >= 0:
+            return FaultRecord(
+                FaultCode.JOINT_LIMIT,
+                f"{JOINT_NAMES[i]} joint q{i + 1} = {q[i]:.4f} rad is outside the soft limits "
+                f"[{lo[i]:.4f}, {hi[i]:.4f}] rad", now)
+        lo, hi = self.allow_d_lo, self.allow_d_hi
+        k = _check(lo, hi, self.d_lo, self.d_hi, d, STROKE_ALLOWANCE)
+        if k >= 0:
+            return FaultRecord(
+                FaultCode.STROKE_LIMIT,
+                f"{ACTUATOR_NAMES[k]} actuator extension {d[k] * 1e3:.3f} mm is outside the soft stroke "
+                f"[{lo[k] * 1e3:.3f}, {hi[k] * 1e3:.3f}] mm", now)
         return None
 
     # --- path deviation (following error) -----------------------------------------------------
