@@ -97,7 +97,8 @@ safety:
   joint_limit_tolerance: 0.0   # rad: soft joint limits = cpm.yaml joint_limits widened by this
   stroke_margin: 0.002         # m: soft stroke limits = the stroke shrunk by this
   deviation_limit: 0.010       # m: following error on the transversal error at standstill ...
-  deviation_per_speed: 0.05    # s: ... plus this times |speed ref| (15 mm at 100 mm/s); armed once below it
+  deviation_per_speed: 0.05    # s: ... plus this times |speed ref| (15 mm at 100 mm/s)
+  deviation_arm_fraction: 0.5  # armed once the error first falls below this fraction of the bound
   approach_timeout: 20.0       # s: the path must come within the bound by then (0 = no limit)
   singularity_margin_floor: 2.0e-3  # rcond_1(beta); above controllers.singularity.margin_floor
   enable_timeout: 0.5          # s: the firmware must report ENABLED this soon after ENABLE

@@ -82,8 +82,9 @@ def test_following_error_arms_below_the_speed_scaled_bound_then_trips(sup):
     sup.start_path(0.0)
     assert sup.deviation(0.080, 0.1, 1.0) is None  # approaching from 80 mm: not armed, no fault
     assert not sup.armed
-    assert sup.deviation(0.0149, 0.1, 2.0) is None and sup.armed
-    assert sup.deviation(0.0145, 0.1, 2.1) is None
+    assert sup.deviation(0.0149, 0.1, 2.0) is None and not sup.armed  # arms below half the bound
+    assert sup.deviation(0.0074, 0.1, 2.05) is None and sup.armed
+    assert sup.deviation(0.0145, 0.1, 2.1) is None  # an overshoot inside the bound is fine
     f = sup.deviation(0.0151, 0.1, 2.2)
     assert f.code == FaultCode.PATH_DEVIATION and "15.10 mm exceeds the bound 15.00 mm" in f.reason
     assert sup.deviation(0.012, 0.0, 2.3).code == FaultCode.PATH_DEVIATION  # at standstill: 10 mm

@@ -110,6 +110,10 @@ class SafetyConfig:
     deviation_per_speed: float = param(
         unit="s", default=0.05, rule=ge(0.0), doc="the bound grows by this times the path speed |eta_2^2|"
     )
+    deviation_arm_fraction: float = param(
+        default=0.5, rule=between(0.01, 1.0),
+        doc="the check arms once the error first falls below this fraction of the bound (overshoot margin)",
+    )
     approach_timeout: float = param(
         unit="s", default=20.0, rule=ge(0.0),
         doc="FAULT if the path-deviation check has not armed (error below the bound) by then; 0 = never",

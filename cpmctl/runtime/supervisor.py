@@ -13,7 +13,8 @@ limit); the controller latches FAULT with it. What each fault does to the output
 The path-deviation check is LinuxCNC's following error on the transversal error: the distance of
 the wrist to the path must stay below ``deviation_limit + deviation_per_speed * |speed ref|``. It is
 generous during the initial approach from off the path: it arms only once the error first falls
-below the bound, and ``approach_timeout`` bounds how long that may take.
+below ``deviation_arm_fraction`` of the bound (so the overshoot of the approach does not trip it),
+and ``approach_timeout`` bounds how long that may take.
 
 Output saturation is not a fault; the controller counts it.
 """
@@ -182,7 +183,7 @@ class Supervisor:
         if not math.isfinite(distance):
             return FaultRecord(FaultCode.LAW_FAULT, "transversal error is not finite", now)
         if not self.armed:
-            if distance < bound:
+            if distance < self.cfg.deviation_arm_fraction * bound:
                 self.armed = True
                 return None
             t = now - self.path_since
