@@ -4,6 +4,13 @@
 returns what it saturated; ``encode(msg, strict=True)`` raises :class:`SaturationError` instead.
 ``decode(frame)`` returns a typed message or raises a :class:`ProtocolError` subclass; nothing
 else escapes. :class:`CountingDecoder` is the receive-side helper that counts each error kind.
+
+Two implementations from the same table: the generic one here walks the table for every frame
+and is the reference (``reference_encode``, ``reference_encode_checked``, ``reference_decode``);
+``fastpath.py`` compiles the table at import into one straight-line encoder and decoder per
+message, which ``encode``, ``encode_checked`` and ``decode`` try first. The fast path only takes
+frames and messages with nothing to saturate, report or refuse, and hands everything else to the
+reference, so every result and every error is the reference's.
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ from .errors import (
     SaturationError,
     UnknownMessageError,
 )
+from .fastpath import DECODERS as _FAST_DECODERS
+from .fastpath import ENCODERS as _FAST_ENCODERS
 from .frame import Frame
 from .messages import SPEC_BY_CLASS, SPEC_BY_ID, Message
 from .schema import MessageSpec, Signal
@@ -133,11 +142,31 @@ def _pack(msg: object, strict: bool, report: list | None) -> Frame:
 def encode(msg: Message, *, strict: bool = False) -> Frame:
     """Encode a message. Physical values out of range or not finite are saturated
     (``strict=False``) or raise :class:`SaturationError` (``strict=True``)."""
+    fast = _FAST_ENCODERS.get(type(msg))
+    if fast is not None:
+        frame = fast(msg)
+        if frame is not None:  # nothing to saturate, nothing to refuse: strict is moot
+            return frame
     return _pack(msg, strict, None)
 
 
 def encode_checked(msg: Message) -> tuple[Frame, tuple[Saturation, ...]]:
     """Encode with saturation, and return every saturation applied (empty if none)."""
+    fast = _FAST_ENCODERS.get(type(msg))
+    if fast is not None:
+        frame = fast(msg)
+        if frame is not None:
+            return frame, ()
+    return reference_encode_checked(msg)
+
+
+def reference_encode(msg: Message, *, strict: bool = False) -> Frame:
+    """:func:`encode` by the generic, table-walking reference implementation alone."""
+    return _pack(msg, strict, None)
+
+
+def reference_encode_checked(msg: Message) -> tuple[Frame, tuple[Saturation, ...]]:
+    """:func:`encode_checked` by the reference implementation alone."""
     report: list[Saturation] = []
     frame = _pack(msg, False, report)
     return frame, tuple(report)
@@ -156,6 +185,16 @@ def decode(frame: Frame) -> Message:
     """Decode a frame into its typed message. Raises only :class:`ProtocolError` subclasses.
 
     Reserved bits are ignored (a newer minor version may define them)."""
+    fast = _FAST_DECODERS.get(frame.can_id)
+    if fast is not None:
+        msg = fast(frame.data)
+        if msg is not None:
+            return msg
+    return reference_decode(frame)  # unknown id, or a frame it refuses: raises the typed error
+
+
+def reference_decode(frame: Frame) -> Message:
+    """:func:`decode` by the generic, table-walking reference implementation alone."""
     spec = _spec_for_frame(frame)
     name = spec.cls.__name__
     word = int.from_bytes(frame.data, "little")
