@@ -57,7 +57,7 @@ def rig(tmp_path_factory):
     notify = NotifyListener(str(tmp / "notify.sock"))
     try:
         emu, link, emu_sock = start_emulator(procs, "serial")
-        cfg = daemon_config(tmp)
+        cfg = daemon_config(tmp, telemetry={"enabled": True, "directory": str(tmp / "telemetry"), "decimation": 10})
         t_spawn = time.monotonic()
         d, sock = start_daemon(procs, link, "serial", config=cfg, wait=False,
                                env={"NOTIFY_SOCKET": notify.path, "WATCHDOG_USEC": str(WATCHDOG_USEC)})
@@ -117,6 +117,17 @@ def test_start_converges_onto_the_circle_and_traverses_it(rig):
     assert r.returncode == 0 and "PATH (robust on paper-fig3)" in r.stdout and "transversal error" in r.stdout
     r = ctl(rig, "status", "--json")
     assert set(json.loads(r.stdout)) >= {"mode", "faults", "transversal_error_mm", "speed_mm_s", "loop"}
+    # --watch prints one JSON object per interval until interrupted, then exits 0
+    p = cli_popen("--socket", rig["sock"], "status", "--watch", "--json", "--interval", "0.2",
+                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = [p.stdout.readline() for _ in range(3)]
+    p.send_signal(signal.SIGINT)
+    assert p.wait(10) == 0
+    assert [json.loads(ln)["mode"] for ln in lines] == ["PATH"] * 3
+    # the emulator's status through the same command
+    r = cli("--socket", rig["emu_sock"], "status", "--json")
+    e = json.loads(r.stdout)
+    assert r.returncode == 0 and len(e["applied_voltage_V"]) == 4 and "watchdog_tripped" in e and len(e["q"]) == 4
 
 
 def test_stop_stops_on_the_path_and_holds(rig):
@@ -159,8 +170,7 @@ def test_a_killed_jog_client_stops_the_arm(rig):
                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         wait_for(lambda: status(rig["sock"])["mode"] == "JOG", 20.0, "JOG")
-        time.sleep(0.6)
-        assert status(rig["sock"])["mode"] == "JOG"  # kept alive by the renewals
+        time.sleep(0.6)  # renewing (that renewals keep a jog alive is tested in test_cli_client)
         p.kill()
         s = wait_for(lambda: (lambda x: x if x["mode"] == "HOLD" else None)(status(rig["sock"])), 5.0,
                      "HOLD after the client died", rig["daemon"])
@@ -168,6 +178,7 @@ def test_a_killed_jog_client_stops_the_arm(rig):
         p.kill()
         p.wait(5)
     assert s["jog"]["last_lapse"]["after_s"] <= _lapse_bound(s0, s)
+    assert s["transitions"][-1]["reason"].startswith("jog lease lapsed")  # not ended by the client
     time.sleep(0.5)
     assert abs(status(rig["emu_sock"])["qd"][0]) < 0.02
 
@@ -245,6 +256,15 @@ def test_sigterm_is_a_controlled_stop_then_disable_and_exit_0(rig):
     assert e["state"] == "DISABLED" and not e["watchdog_tripped"]  # disabled by the daemon, not its death
     assert e["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0]
     assert any("STOPPING=1" in m for _, m in rig["notify"].messages)
+    # telemetry: a CSV with a header carrying the units, and rows of the run
+    (csv_path,) = (rig["tmp"] / "telemetry").glob("*.csv")
+    with open(csv_path) as fh:
+        header = fh.readline().strip().split(",")
+        rows = fh.readlines()
+    assert header[0] == "t_s" and "q1_rad" in header and "u1_V" in header and "xi1_m" in header
+    assert len(rows) > 100
+    modes = {int(float(r.split(",")[header.index("mode")])) for r in rows}
+    assert 3 in modes  # PATH was recorded
 
 
 def test_sigkill_of_the_daemon_trips_the_emulator_watchdog(rig):
@@ -259,3 +279,18 @@ def test_sigkill_of_the_daemon_trips_the_emulator_watchdog(rig):
                  "the emulator's watchdog to trip")
     assert e["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0]
     assert any(f["code"] == "WATCHDOG" for f in e["faults"])
+
+
+def test_a_restarted_daemon_reports_the_latched_watchdog_until_reset(rig):
+    procs, emu_sock = rig["procs"], rig["emu_sock"]
+    assert status(emu_sock)["watchdog_tripped"]  # left so by the SIGKILL test
+    d, sock = start_daemon(procs, rig["link"], "serial", name="daemon3", config=rig["cfg"])
+    s = wait_for(lambda: (lambda x: x if x["mode"] == "FAULT" else None)(status(sock)), 10.0, "FAULT", d)
+    assert s["faults"][0]["code"] == "FIRMWARE_FAULT" and "WATCHDOG" in s["faults"][0]["reason"]
+    r = cli("--socket", sock, "hold")
+    assert r.returncode == 1 and "reset first" in r.stderr
+    assert cli("--socket", sock, "reset").returncode == 0
+    wait_for(lambda: status(sock)["mode"] == "DISABLED" and not status(emu_sock)["faults"], 5.0, "cleared", d)
+    assert cli("--socket", sock, "hold").returncode == 0
+    wait_for(lambda: status(emu_sock)["state"] == "ENABLED", 5.0, "the firmware enabled again", d)
+    assert terminate(d) == 0
