@@ -439,7 +439,8 @@ class Controller:
                 why = "" if st is None else f"; last command result {st.cmd_result.name}"
                 self._fault(FaultCode.FIRMWARE_STATE,
                             f"firmware is {DeviceState(fw.state).name}, not ENABLED, "
-                            f"{now - self.enabled_at:.3f} s after ENABLE{why}", now)
+                            f"{now - self.enabled_at:.3f} s after ENABLE (so since {now - fw.state_since:.3f} s, "
+                            f"per its {fw.state_source or 'first report'}){why}", now)
             elif self.est.started:
                 f = self.sup.limits(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4], now)
                 if f:

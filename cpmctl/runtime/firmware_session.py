@@ -73,6 +73,8 @@ class FirmwareSession:
         self.status: Status | None = None
         self.status_time = -1.0
         self.state = DeviceState.DISABLED  # from the newest encoder cycle or STATUS
+        self.state_since = 0.0  # when it last changed [s]
+        self.state_source = ""  # which message told us
         self.fw_faults = 0
         self.version: VersionAnswer | None = None
         self.last_cycle: EncoderCycle | None = None
@@ -111,12 +113,14 @@ class FirmwareSession:
                 cyc = self.assembler.feed(msg)
                 if cyc is not None:
                     fresh = cyc
-                    self.state = cyc.state
+                    if cyc.state != self.state:
+                        self.state, self.state_since, self.state_source = cyc.state, now, "encoder frames"
             elif t is Status:
                 self.status = msg
                 self.status_time = now
                 self.fw_faults = int(msg.faults)
-                self.state = msg.state
+                if msg.state != self.state:
+                    self.state, self.state_since, self.state_source = msg.state, now, "STATUS"
             elif t is VersionAnswer:
                 self.version = msg
             else:
