@@ -121,3 +121,23 @@ def test_estop_is_zero_volts_at_the_plant_in_the_next_plant_cycle(rig):
     assert ctl.modes.mode == Mode.DISABLED
     np.testing.assert_array_equal(emu.applied_voltage, 0.0)
     assert emu.status()["state"] == "DISABLED"
+
+
+def test_the_pid_baseline_runs_in_trajectory_mode_and_stops_into_hold(repo):
+    cfg = str(repo / "config" / "controller.yaml")
+    rt = runtime_sections(load_controller(cfg))
+    with InProcessEmulator(load_emulator(str(repo / "config" / "emulator.yaml"))) as emu:
+        ctl = Controller(load_control(cfg), rt, emu.host_link)
+        ctl.handshake()
+        assert ctl.request({"cmd": "start", "path": "paper-fig3", "controller": "pid"})["ok"]
+        assert ctl.modes.mode == Mode.TRAJECTORY
+        for k in range(5000):
+            ctl.cycle(k * ctl.period)
+        err = circle_distance(emu.wrist_output()[:3], **FIG3)
+        assert ctl.modes.mode == Mode.TRAJECTORY and not ctl.faults and err < 5e-3, err
+        s = ctl.status()
+        assert s["controller"] == "pid" and s["margin"] > 0.0
+        assert ctl.request({"cmd": "stop"})["ok"] and ctl.modes.mode == Mode.STOPPING
+        for k in range(5000, 6500):
+            ctl.cycle(k * ctl.period)
+        assert ctl.modes.mode == Mode.HOLD
