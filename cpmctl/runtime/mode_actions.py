@@ -1,0 +1,212 @@
+"""What commands and faults do to the mode: the transitions of :mod:`.modes` and their entry actions.
+
+A mixin of :class:`cpmctl.runtime.controller.Controller` (it uses the controller's estimator,
+supervisor, jog, servo arrays, firmware session and flight recorder):
+
+* entering an active mode from rest queues ENABLE; estop, disable and immediate faults queue
+  DISABLE with 0 V (sent in the same cycle, before the voltage command); reset queues CLEAR_FAULT;
+* HOLD holds the measured pose (bumpless after a path law) or, after JOG, the jog's reference;
+* a fault latches FAULT with its code and reason, triggers the flight recorder, and either zeroes
+  the output at once or, for the controlled-stop faults, holds the pose for
+  ``safety.controlled_stop_time`` first (:mod:`.supervisor` lists which).
+"""
+
+from __future__ import annotations
+
+import math
+
+from cpmctl.runtime.commands import Command, PreparedRun
+from cpmctl.runtime.estimator import S_RAW
+from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode
+from cpmctl.runtime.servo import bumpless_integral_k
+from cpmctl.runtime.supervisor import FaultCode, FaultRecord
+from firmware_protocol import CommandCode
+
+MAX_FAULTS_KEPT = 8  # faults listed while FAULT latches (the first one is the cause)
+
+
+class ModeActions:
+    def apply(self, cmd: Command, now: float) -> dict:
+        """Apply one validated command; the reply says whether it was accepted."""
+        mode = self.modes.mode
+        name = cmd.name
+        if name == "estop":
+            self.estop("estop command", now)
+            return self._ok()
+        if name == "disable":
+            if mode == Mode.FAULT:
+                return self._refuse("disable: in FAULT; use reset")
+            if mode != Mode.DISABLED:
+                self._go(Mode.DISABLED, "disable command", now)
+                self._zero_and_disable()
+            return self._ok()
+        if name == "reset":
+            if mode != Mode.FAULT:
+                return self._refuse(f"reset: nothing to reset (mode {mode.name})") if not self.fw.fw_faults \
+                    else self._clear_firmware(now)
+            return self._reset(now)
+        if mode == Mode.FAULT:
+            return self._refuse(f"{name}: in FAULT ({self._fault_line()}); reset first")
+        if name == "hold":
+            if mode == Mode.HOLD:
+                return self._ok()
+            self._enter_hold(f"hold command (from {mode.name})", now, from_ref=mode == Mode.JOG)
+            return self._ok()
+        if name == "stop":
+            if mode in (Mode.PATH, Mode.TRAJECTORY):
+                self._go(Mode.STOPPING, f"stop command: ramping {self.speed_ref * 1e3:.0f} mm/s to 0 at "
+                         f"{self.rt.stop.deceleration:g} m/s^2", now)
+                return self._ok()
+            if mode == Mode.JOG:
+                self._enter_hold("stop command (jog)", now, from_ref=True)
+                return self._ok()
+            if mode in (Mode.STOPPING, Mode.HOLD, Mode.DISABLED):
+                return self._ok()
+        if name == "start":
+            if mode not in (Mode.DISABLED, Mode.HOLD):
+                return self._refuse(f"start: refused in {mode.name}; stop first")
+            outside = self.sup.outside(self.est.q)
+            if outside:
+                return self._refuse(f"start: {outside}; jog it back inside first")
+            return self._start(cmd.run, now)
+        if name == "jog":
+            return self._jog(cmd, now)
+        return self._refuse(f"{name}: not allowed in {mode.name}")
+
+    def _ok(self) -> dict:
+        return {"ok": True, "mode": self.modes.mode.name}
+
+    def _refuse(self, text: str) -> dict:
+        return {"ok": False, "error": text, "kind": "refused", "mode": self.modes.mode.name}
+
+    # --- mode changes ------------------------------------------------------------------------------
+    def _go(self, new: Mode, reason: str, now: float) -> None:
+        old = self.modes.mode
+        self.modes.transition(new, reason, now)
+        if old not in ACTIVE and new in ACTIVE:
+            self.fw.command(CommandCode.ENABLE)
+            self.enabled_at = now
+        if new in ON_PATH:
+            self.sup.strict()
+        elif new in (Mode.HOLD, Mode.JOG) and old not in (Mode.HOLD, Mode.JOG):
+            self.sup.allow_from(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4])
+        if old == Mode.JOG and new != Mode.JOG:
+            self.jog.end()
+        if new not in ON_PATH:
+            self.diag = self.zero_diag
+            if new != Mode.FAULT and self.run is not None:
+                self.last_run = self.run  # for the transversal error shown while holding
+                self.run = None
+
+    def _enter_hold(self, reason: str, now: float, from_ref: bool = False) -> None:
+        """HOLD at the current reference (after JOG) or the measured pose (bumpless after a law)."""
+        if not from_ref:
+            self._servo_takes_over(self.modes.mode)
+        self.qd_ref[:] = 0.0
+        self._go(Mode.HOLD, reason, now)
+
+    def _servo_takes_over(self, previous: Mode) -> None:
+        """The servo holds the measured pose. After a path law it starts with the effort that law
+        last applied (bumpless transfer); after HOLD/JOG it keeps its integral; else from zero."""
+        self.q_ref[:] = self.est.q
+        self.qd_ref[:] = 0.0
+        if previous in ON_PATH and self.est.started:
+            bumpless_integral_k(self.est.q, self.est.qd, self.u, self.P, self.H, self.servo_state, self.servo_work)
+        elif previous not in (Mode.HOLD, Mode.JOG):
+            self.servo_state[:] = 0.0
+
+    def _start(self, run: PreparedRun | None, now: float) -> dict:
+        assert run is not None
+        new = Mode.TRAJECTORY if run.controller == "pid" else Mode.PATH
+        self.run = run
+        self.speed_ref = run.speed
+        self.stop_ramp_done_at = math.inf
+        self.sup.start_path(now)
+        self.diag = run.holder.diag
+        self._go(new, f"start: {run.controller} on {run.path} at {run.speed * 1e3:.0f} mm/s", now)
+        return self._ok()
+
+    def _jog(self, cmd: Command, now: float) -> dict:
+        mode = self.modes.mode
+        if cmd.jog_stop:
+            if mode == Mode.JOG:
+                self._enter_hold("jog stop", now, from_ref=True)
+            return self._ok()
+        kind, index, velocity = cmd.jog
+        if mode == Mode.JOG:
+            if (kind, index) == (self.jog.kind, self.jog.index):
+                self.jog.velocity = velocity
+                self.jog.renew(now)
+            else:
+                self.jog.begin(kind, index, velocity, now)
+            return self._ok()
+        if mode not in (Mode.DISABLED, Mode.HOLD):
+            return self._refuse(f"jog: refused in {mode.name}; stop first")
+        if mode == Mode.DISABLED:
+            self.q_ref[:] = self.est.q
+            self.servo_state[:] = 0.0
+        self.jog.begin(kind, index, velocity, now)
+        self._go(Mode.JOG, f"jog {kind} {index + 1 if kind == 'joint' else 'xyz'[index]} at {velocity:g} "
+                 f"{'rad/s' if kind == 'joint' else 'm/s'}", now)
+        return self._ok()
+
+    def estop(self, reason: str, now: float) -> None:
+        """0 V and firmware DISABLE in this cycle."""
+        if self.modes.mode not in (Mode.DISABLED, Mode.FAULT):
+            self._go(Mode.DISABLED, reason, now)
+        self._zero_and_disable()
+
+    def shutdown_output(self, reason: str, now: float) -> None:
+        """0 V and DISABLE for good (daemon exit), also ending a controlled-stop fault's hold."""
+        self.estop(reason, now)
+        self.fault_zeroed = True
+
+    def _zero_and_disable(self) -> None:
+        self.u[:] = 0.0
+        self.fw.command(CommandCode.DISABLE)
+        self.enabled_at = math.inf
+
+    def _reset(self, now: float) -> dict:
+        self.faults.clear()
+        self.sup.reset()
+        self.est.reset()
+        self.fw.assembler.reset()
+        self.fault_zero_at = math.inf
+        self.fault_zeroed = True
+        self.run = None
+        self._go(Mode.DISABLED, "reset command", now)
+        return self._clear_firmware(now)
+
+    def _clear_firmware(self, now: float) -> dict:
+        self.fw.command(CommandCode.CLEAR_FAULT)
+        self.fw.fw_faults = 0
+        self.fw_grace_until = now + self.rt.safety.enable_timeout
+        return self._ok()
+
+    def _fault(self, code: FaultCode, reason: str, now: float) -> None:
+        if any(f.code == code for f in self.faults):
+            return
+        rec = FaultRecord(code, reason, now)
+        if len(self.faults) < MAX_FAULTS_KEPT:
+            self.faults.append(rec)
+        self.fault_count += 1
+        self.this_fault = int(code)
+        if self.modes.mode == Mode.FAULT:
+            if not rec.controlled_stop and not self.fault_zeroed:  # escalate to 0 V now
+                self._zero_and_disable()
+                self.fault_zeroed = True
+            return
+        previous = self.modes.mode
+        self._go(Mode.FAULT, f"{code.name}: {reason}", now)
+        if rec.controlled_stop and previous in ACTIVE:
+            self._servo_takes_over(previous)
+            self.fault_zero_at = now + self.rt.safety.controlled_stop_time
+            self.fault_zeroed = False
+        else:
+            self._zero_and_disable()
+            self.fault_zeroed = True
+        if self.recorder is not None:
+            self.recorder.trigger(reason, code.name.lower(), extra={"faults": [f.as_dict() for f in self.faults]})
+
+    def _fault_line(self) -> str:
+        return "; ".join(f"{f.code.name}: {f.reason}" for f in self.faults[:2]) or "no fault recorded"
