@@ -26,6 +26,8 @@ MAX_FAULTS_KEPT = 8  # faults listed while FAULT latches (the first one is the c
 
 
 class ModeActions:
+    """Command application and fault latching (mixed into Controller)."""
+
     def apply(self, cmd: Command, now: float) -> dict:
         """Apply one validated command; the reply says whether it was accepted."""
         mode = self.modes.mode
