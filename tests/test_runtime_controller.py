@@ -318,3 +318,58 @@ def test_start_is_refused_outside_the_soft_limits_but_hold_and_jog_back_work(con
     assert ctl.request({"cmd": "jog", "joint": 2, "velocity": 0.1})["ok"]  # inward: it moves
     run(ctl, fw, 50)
     assert ctl.q_ref[1] > q[1] + 0.004
+
+
+def test_a_can_bus_error_latches_bus_error_with_zero_volts(control):
+    from cpmctl.transport.errors import LinkBusError
+
+    ctl, fw = make(control)
+    ctl.request({"cmd": "hold"})
+    run(ctl, fw, 5)
+    real = fw._recv_impl
+
+    def bus_off(timeout):
+        fw._recv_impl = real
+        raise LinkBusError("double", "bus_off", "controller is bus-off", 1)
+
+    fw._recv_impl = bus_off
+    run(ctl, fw, 1)
+    assert ctl.modes.mode == Mode.FAULT
+    assert ctl.faults[0].code.name == "BUS_ERROR" and "bus-off" in ctl.faults[0].reason
+    assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)] and CommandCode.DISABLE in fw.commands(fw.cycle)
+
+
+def test_consecutive_loop_overruns_latch_loop_overrun(control):
+    from cpmctl.runtime.loop import LoopTiming
+
+    ctl, fw = make(control)
+    ctl.timing = LoopTiming()
+    ctl.request({"cmd": "hold"})
+    ctl.timing.consecutive_misses = ctl.rt.loop.max_consecutive_misses - 1
+    run(ctl, fw, 3)
+    assert ctl.modes.mode == Mode.HOLD
+    ctl.timing.consecutive_misses = ctl.rt.loop.max_consecutive_misses
+    run(ctl, fw, 1)
+    assert ctl.modes.mode == Mode.FAULT and ctl.faults[0].code.name == "LOOP_OVERRUN"
+    assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]
+
+
+def test_a_start_on_the_circle_axis_is_a_singularity_fault_with_a_controlled_stop(control):
+    from cpmctl.model.kinematics import inverse_kinematics_k
+
+    m = control.model
+    q = np.zeros(4)
+    assert inverse_kinematics_k(np.array([0.0, 0.5, 0.1, 0.0]), m.P, -1.0, q) == 0  # paper-fig4's centre
+    fw = FirmwareDouble(reading_of(m, q))
+    fw.open()
+    ctl = Controller(control, RuntimeSections(), fw)
+    ctl.handshake(sleep=lambda s: None)
+    assert ctl.request({"cmd": "start", "path": "paper-fig4"})["ok"]
+    run(ctl, fw, 2)
+    assert ctl.modes.mode == Mode.FAULT
+    f = ctl.faults[0]
+    assert f.code.name == "SINGULARITY" and "centre" in f.reason and f.controlled_stop
+    assert any(abs(v) > 0.1 for v in fw.voltages(fw.cycle)[0])  # holding the pose first ...
+    run(ctl, fw, int(ctl.rt.safety.controlled_stop_time / T) + 2)
+    assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]  # ... then 0 V
+    assert CommandCode.DISABLE in fw.commands()

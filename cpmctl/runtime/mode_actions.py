@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+from cpmctl.control.layout import F_ZERO_OUTPUT
 from cpmctl.runtime.commands import Command, PreparedRun
 from cpmctl.runtime.estimator import S_RAW
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode
@@ -112,7 +113,7 @@ class ModeActions:
         last applied (bumpless transfer); after HOLD/JOG it keeps its integral; else from zero."""
         self.q_ref[:] = self.est.q
         self.qd_ref[:] = 0.0
-        if previous in ON_PATH and self.est.started:
+        if previous in ON_PATH and self.est.started and not self.flags & F_ZERO_OUTPUT:  # a law output to keep
             bumpless_integral_k(self.est.q, self.est.qd, self.u, self.P, self.H, self.servo_state, self.servo_work)
         elif previous not in (Mode.HOLD, Mode.JOG):
             self.servo_state[:] = 0.0
