@@ -16,9 +16,7 @@ import signal
 import sys
 import threading
 
-from cpmctl.config.emulator import load_emulator
-from cpmctl.emulator.device import CLOCKS, REALTIME
-from cpmctl.emulator.server import TRANSPORTS, EmulatorServer
+from cpmctl.emulator.choices import CLOCKS, REALTIME, TRANSPORTS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -34,6 +32,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cpmctl.config.emulator import load_emulator
+    from cpmctl.emulator.server import EmulatorServer
+
     cfg = load_emulator(args.config)
     socket_path = args.emulator_socket or getattr(args, "socket", None)
     stop = threading.Event()

@@ -19,7 +19,7 @@ TRANSPORTS = ("virtual", "memory", "serial", "slcan")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from cpmctl.experiments.suite import NAMES
+    from cpmctl.experiments.scenarios import NAMES
 
     p = sub.add_parser("experiment", help="reproduce the paper's experiments against the emulated plant")
     p.add_argument("name", choices=NAMES, metavar="NAME", help=" | ".join(NAMES))

@@ -20,15 +20,13 @@ from __future__ import annotations
 import numpy as np
 
 from cpmctl.config.emulator import EmulatorConfig, FaultSpec
+from cpmctl.emulator.choices import CLOCKS, LOCKSTEP, REALTIME  # noqa: F401 - re-exported
 from cpmctl.emulator.faults import BUS_OFF, SEND, FaultInjector, Outgoing
 from cpmctl.emulator.firmware import FirmwareTiming, FirmwareTwin
 from cpmctl.emulator.plant import TruePlant
 from cpmctl.emulator.sensors import EncoderModel
 from firmware_protocol import DeviceState, Fault, Frame, MsgId, encode
 
-LOCKSTEP = "lockstep"
-REALTIME = "realtime"
-CLOCKS = (LOCKSTEP, REALTIME)
 MAX_CATCH_UP = 100  # real-time: at most this many periods per update; beyond, the clock resyncs
 _ENABLED = DeviceState.ENABLED
 

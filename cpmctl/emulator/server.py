@@ -24,13 +24,13 @@ import time
 
 from cpmctl.config.emulator import EmulatorConfig, FaultSpec
 from cpmctl.config.schema import build
+from cpmctl.emulator.choices import TRANSPORTS  # noqa: F401 - re-exported
 from cpmctl.emulator.device import CLOCKS, LOCKSTEP, EmulatedDevice
 from cpmctl.emulator.outlets import ErrorFrameCanLink, make_outlet
 from cpmctl.errors import CommandError, ConfigError, TransportError
 from cpmctl.ipc import JsonLineServer
 from cpmctl.transport import PtyLink, SlcanPtyAdapter
 
-TRANSPORTS = ("serial", "slcan", "virtual")
 TIMER_PERIOD = 0.001  # s: lock-step timer checks (watchdog on the wall clock, periodic STATUS)
 MAX_FRAMES_PER_PASS = 256
 

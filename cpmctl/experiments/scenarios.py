@@ -65,3 +65,6 @@ EXPERIMENTS = {
 SWEEP_BASE = "robust-vs-state-feedback"
 SWEEP_RANGE = 0.40  # every plant parameter within +-40 % of nominal
 SWEEP_FRICTION = (0.5, 2.0)  # friction scaled by a factor in this range
+
+# Every experiment `cpmctl experiment NAME` knows.
+NAMES = (*EXPERIMENTS, "robustness-sweep")

@@ -13,10 +13,9 @@ from cpmctl.config.emulator import EmulatorConfig, load_emulator
 from cpmctl.config.runtime import runtime_sections
 from cpmctl.errors import CpmError
 from cpmctl.experiments.runner import circle_of, run_once, stderr_progress
-from cpmctl.experiments.scenarios import EXPERIMENTS, SWEEP_BASE, SWEEP_FRICTION, SWEEP_RANGE
+from cpmctl.experiments.scenarios import EXPERIMENTS, NAMES, SWEEP_BASE, SWEEP_FRICTION, SWEEP_RANGE  # noqa: F401
 from cpmctl.experiments.sweep import random_plant, summarise
 
-NAMES = (*EXPERIMENTS, "robustness-sweep")
 SWEEP_METRICS = (
     "transversal_max_mm",
     "transversal_rms_mm",

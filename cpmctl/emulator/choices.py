@@ -1,0 +1,7 @@
+"""The emulator's clock modes and serving transports: the one definition, importable without numba
+(the CLI builds its parser from these)."""
+
+LOCKSTEP = "lockstep"  # the plant advances one control period per voltage command
+REALTIME = "realtime"  # the plant runs on the wall clock
+CLOCKS = (LOCKSTEP, REALTIME)
+TRANSPORTS = ("serial", "slcan", "virtual")
