@@ -15,7 +15,7 @@ from cpmctl.runtime.estimator import S_LEN, estimate_k, pack_estimator
 from cpmctl.runtime.jog import JW_LEN, advance_reference_k, cartesian_joint_rates_k
 from cpmctl.runtime.record import new_record
 from cpmctl.runtime.record_fill import fill_record_k
-from cpmctl.runtime.servo import SERVO_STATE_LEN, SERVO_WORK_LEN, joint_servo_k, pack_servo
+from cpmctl.runtime.servo import SERVO_STATE_LEN, SERVO_WORK_LEN, bumpless_integral_k, joint_servo_k, pack_servo
 
 
 def warm_up(control) -> float:
@@ -29,8 +29,9 @@ def warm_up(control) -> float:
     S = np.zeros(S_LEN)
     estimate_k(raw, 1e-3, P, pack_estimator(EstimatorConfig(), 1e-3), S, np.zeros(3), np.zeros(3))
     u = np.zeros(4)
-    joint_servo_k(q, qd, q.copy(), qd.copy(), 1e-3, P, pack_servo(HoldConfig(), model.voltage_limit),
-                  np.zeros(SERVO_STATE_LEN), np.zeros(SERVO_WORK_LEN), u)
+    H = pack_servo(HoldConfig(), model.voltage_limit)
+    joint_servo_k(q, qd, q.copy(), qd.copy(), 1e-3, P, H, np.zeros(SERVO_STATE_LEN), np.zeros(SERVO_WORK_LEN), u)
+    bumpless_integral_k(q, qd, u, P, H, np.zeros(SERVO_STATE_LEN), np.zeros(SERVO_WORK_LEN))
     cartesian_joint_rates_k(q.copy(), np.zeros(3), P, np.asarray(JogConfig().max_joint_velocity), np.zeros(JW_LEN),
                             np.zeros(4))
     advance_reference_k(q, q.copy(), np.zeros(4), 1e-3, model.joint_limits[:, 0].copy(),
