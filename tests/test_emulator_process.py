@@ -38,10 +38,13 @@ CONTROLLER = r"""
 import sys, time
 from cpmctl.transport import SerialLink
 from firmware_protocol import (CommandCode, CountingDecoder, DeviceCommand, DeviceState, Status,
-                               VersionRequest, VoltageCommand, encode)
+                               VersionRequest, VoltageCommand, WatchdogConfig, encode)
 link = SerialLink(sys.argv[1]).open()
 dec = CountingDecoder()
 link.send(encode(VersionRequest()))
+# 200 ms, not the 50 ms default: this child must not trip it by being descheduled on a loaded
+# 2-core machine before the test kills it; the semantics checked below are the same.
+link.send(encode(WatchdogConfig(0.2)))
 link.send(encode(DeviceCommand(CommandCode.ENABLE)))
 seq, t, said = 0, time.monotonic(), False
 while True:
