@@ -231,7 +231,7 @@ class RuntimeSections:
     stop: StopConfig = param(default=StopConfig())
     transport: TransportConfig = param(default=TransportConfig())
     socket: SocketConfig = param(default=SocketConfig())
-    state_dir: str = param(default="/var/lib/cpmctl", rule=nonempty)
+    state_dir: str = param(default="/var/lib/cpmctl", rule=nonempty, doc="flight-recorder dumps and telemetry")
     telemetry: TelemetryConfig = param(default=TelemetryConfig())
     recorder: RecorderConfig = param(default=RecorderConfig())
 
@@ -241,7 +241,7 @@ RUNTIME_KEYS = tuple(RuntimeSections.__dataclass_fields__)
 
 def runtime_sections(cfg: object) -> RuntimeSections:
     """The runtime sections of a loaded controller config (attributes of the same names)."""
-    if isinstance(cfg, RuntimeSections):
+    if type(cfg) is RuntimeSections:
         return cfg
     defaults = RuntimeSections()
     return RuntimeSections(**{k: getattr(cfg, k, getattr(defaults, k)) for k in RUNTIME_KEYS})
