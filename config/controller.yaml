@@ -41,19 +41,28 @@ controllers:
       - [0.0, 0.0, 0.0, 0.0, -450.0, -45.0]
     # Robust terms of (27): v_perp = (K + K0) xi + K1 xi/||xi|| (||xi|| >= mu),
     # (K + K0) xi + (K1/mu^2) ||xi|| xi (||xi|| < mu); K2 = K1/mu^2 by construction.
-    # K0 stiffens the positions: K + K0 gives lam'' = -900 lam - 45 lam', poles -22.5 +- 19.8j.
-    # K1 pushes each position back with up to 20 m/s^2 (rad/s^2); inside the boundary layer
-    # mu = 2 mm its gain falls off as ||xi||/mu^2 (peak stiffness K1/mu = 1e4 1/s^2 at ||xi|| = mu).
+    # K0 stiffens the radial and plane channels: K + K0 gives lam'' = -2000 lam - 65 lam', poles
+    # -32.5 +- 30.7j (|s| = 44.7 rad/s, damping 0.73); the pitch channel keeps lam'' = -900 lam -
+    # 45 lam', poles -22.5 +- 19.8j (damping 0.75). The plant's unmodelled disturbance is a
+    # velocity-proportional one (motor B/K ratios that differ between joints, +-40 %) plus
+    # Coulomb/Stribeck friction; its error scales as 1/stiffness, but a stiffer linear part
+    # saturates the 24 V supply at cm/rad-scale errors, and its rate gain multiplies the velocity
+    # estimate's quantisation noise (2 mm/s per count, 50 Hz filter), which sets most of the chatter.
+    # K1 pushes the radial and plane errors back with up to 30 and 20 m/s^2; pitch has no K1 term
+    # (a switching pitch term turned joint friction into stick-slip). ||xi|| still includes the
+    # pitch rate lam3', the noisiest state (median ||xi|| ~ 0.005 on the default plant). mu = 0.007
+    # sits just above that floor: secant gains K1/mu ~ 4300 (radial) and 2900 (plane) 1/s^2 at
+    # ||xi|| = mu (the first design had mu = 0.002, K1/mu = 1e4, and switched on noise).
     robust:
       K0:
-        - [-450.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        - [0.0, 0.0, -450.0, 0.0, 0.0, 0.0]
+        - [-1550.0, -20.0, 0.0, 0.0, 0.0, 0.0]
+        - [0.0, 0.0, -1550.0, -20.0, 0.0, 0.0]
         - [0.0, 0.0, 0.0, 0.0, -450.0, 0.0]
       K1:
-        - [-20.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        - [-30.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         - [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]
-        - [0.0, 0.0, 0.0, 0.0, -20.0, 0.0]
-      mu: 0.002
+        - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      mu: 0.007
   # Tangential PI (24) on the arc speed eta_2^2: speed-error poles s^2 + 80 s + 1600 (-40, -40).
   # The integral carries the unmodelled along-path drag (motor damping, friction), several m/s^2.
   tangential:
