@@ -135,3 +135,23 @@ def test_bad_experiment_arguments_are_one_line_errors(repo):
     assert res.returncode == 2 and "nope.yaml: no such file" in res.stderr and "Traceback" not in res.stderr
     res = run("no-such-experiment")
     assert res.returncode == 2 and "invalid choice" in res.stderr
+
+
+def test_sweep_refines_the_integrator_for_stiff_drawn_friction(repo):
+    """A drawn friction too stiff for 5 substeps gets more substeps instead of aborting the sweep."""
+    import dataclasses
+
+    from cpmctl.config.emulator import load_emulator
+    from cpmctl.emulator.stability import check_friction_stability
+    from cpmctl.errors import ConfigError
+    from cpmctl.experiments.suite import _stable_integrator
+
+    base = load_emulator(str(repo / "config/emulator.yaml"))
+    f = base.friction
+    stiff = dataclasses.replace(base, friction=dataclasses.replace(f, static=tuple(3.0 * x for x in f.static)))
+    with pytest.raises(ConfigError):
+        check_friction_stability(stiff)
+    fixed = _stable_integrator(stiff, check_friction_stability)
+    assert fixed.plant.substeps > base.plant.substeps
+    check_friction_stability(fixed)  # now stable
+    assert fixed.friction == stiff.friction  # the plant itself is unchanged

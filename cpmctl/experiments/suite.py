@@ -58,6 +58,26 @@ def run_paper_experiment(
     return out
 
 
+MAX_SUBSTEPS = 40
+
+
+def _stable_integrator(cfg: EmulatorConfig, check) -> EmulatorConfig:
+    """A drawn plant whose friction is too stiff for the scenario's integrator step gets a finer
+    step (more RK4 substeps per period): the step is the emulator's numerics, not the plant."""
+    import dataclasses
+
+    from cpmctl.errors import ConfigError
+
+    while True:
+        try:
+            check(cfg)
+            return cfg
+        except ConfigError:
+            if cfg.plant.substeps * 2 > MAX_SUBSTEPS:
+                raise
+            cfg = dataclasses.replace(cfg, plant=dataclasses.replace(cfg.plant, substeps=cfg.plant.substeps * 2))
+
+
 def run_sweep(
     controller_cfg, emulator_cfg, samples=20, duration=None, transport="virtual", seed=0, plot_dir=None, progress=True
 ) -> dict:
@@ -73,7 +93,8 @@ def run_sweep(
 
     for i in range(samples):
         cfg, draws = random_plant(base, rng)
-        check_friction_stability(cfg)
+        cfg = _stable_integrator(cfg, check_friction_stability)
+        draws["integrator_substeps"] = cfg.plant.substeps
         draws_all.append(draws)
         for spec in exp.runs:
             prog = stderr_progress(f"sweep {i + 1}/{samples} {spec.name}") if progress else None
