@@ -98,6 +98,7 @@ def test_sweep_reports_distributions(repo):
     assert out["experiment"] == "robustness-sweep"
     assert set(out["runs"]) == {"robust", "state_feedback"}
     assert len(out["draws"]) == 2
+    assert len(out["integrator_substeps"]) == 2 and min(out["integrator_substeps"]) >= 5
     draws = out["draws"][0]
     assert all(0.6 <= v <= 1.4 for k, v in draws.items() if not k.startswith("friction"))
     assert all(0.5 <= v <= 2.0 for k, v in draws.items() if k.startswith("friction"))

@@ -89,12 +89,13 @@ def run_sweep(
     rng = np.random.default_rng(seed)
     per_run: dict[str, dict[str, list]] = {s.name: {m: [] for m in SWEEP_METRICS} for s in exp.runs}
     draws_all = []
+    substeps: list[int] = []  # RK4 substeps per period each drawn plant needed (numerics, not a draw)
     from cpmctl.emulator.stability import check_friction_stability
 
     for i in range(samples):
         cfg, draws = random_plant(base, rng)
         cfg = _stable_integrator(cfg, check_friction_stability)
-        draws["integrator_substeps"] = cfg.plant.substeps
+        substeps.append(cfg.plant.substeps)
         draws_all.append(draws)
         for spec in exp.runs:
             prog = stderr_progress(f"sweep {i + 1}/{samples} {spec.name}") if progress else None
@@ -119,6 +120,7 @@ def run_sweep(
         "friction_scale": list(SWEEP_FRICTION),
         "robust_within_3mm_fraction": float(np.mean(ok)) if ok else 0.0,
         "draws": draws_all,
+        "integrator_substeps": substeps,
         "path": exp.path,
         "transport": transport,
         "emulator_config": emulator_cfg,
