@@ -160,6 +160,15 @@ def run_realtime(
             procs.append(daemon)
             _wait_ready(notify, ready_timeout, daemon)
             reply = ipc.request(ctl_sock, {"cmd": "start", "path": PATH_NAME, "controller": "robust"})
+            faults_before_start: list = []
+            if not reply.get("ok") and "in FAULT" in str(reply.get("error")):
+                # A loaded machine can make the idle loop overrun before the run starts: report it
+                # as a measured fault, then do what an operator does (reset, start) once.
+                first = ipc.request(ctl_sock, {"cmd": "status"})
+                faults_before_start = [f.get("code") for f in first.get("faults", []) if isinstance(f, dict)]
+                _log(f"daemon in FAULT before the run ({', '.join(map(str, faults_before_start))}); reset, start")
+                ipc.request(ctl_sock, {"cmd": "reset"})
+                reply = ipc.request(ctl_sock, {"cmd": "start", "path": PATH_NAME, "controller": "robust"})
             if not reply.get("ok"):
                 raise BenchUnavailable(f"realtime: start refused: {reply.get('error')}")
             _log(f"daemon READY, path following for {seconds:g} s")
@@ -184,6 +193,7 @@ def run_realtime(
         "realtime_transport": transport,
         "realtime_mode_at_end": st.get("mode"),
         "realtime_faults": [f.get("code") for f in st.get("faults", []) if isinstance(f, dict)],
+        "realtime_faults_before_start": faults_before_start,
         "realtime_sched": "fifo" if fifo_priority is not None else "as configured",
         "realtime_applied": (st.get("daemon") or {}).get("realtime"),
     }
