@@ -13,6 +13,8 @@ import select
 import time
 import tty
 
+from .errors import LinkClosedError
+
 
 class PtyEnd:
     """Byte I/O on a new pty master. No framing, no math."""
@@ -71,3 +73,23 @@ class PtyEnd:
             if remaining <= 0.0 or not select.select([], [self._master], [], remaining)[1]:
                 break
         return len(view)
+
+
+class PtyDeviceEnd:
+    """Mixin for the links that ARE the device end of a pty (``self._pty``: a :class:`PtyEnd` or
+    None, ``self.write_timeout``): closing it, and raw byte injection for SIL fault tests."""
+
+    _pty: PtyEnd | None
+    write_timeout: float
+
+    def _close_impl(self) -> None:
+        pty, self._pty = self._pty, None
+        if pty is not None:
+            pty.close()
+
+    def inject_raw(self, data: bytes) -> None:
+        """Write ``data`` to the peer as it is, bypassing the protocol: fault injection for
+        SIL tests (line noise, truncated or corrupted frames)."""
+        if not self.is_open:  # type: ignore[attr-defined]
+            raise LinkClosedError(self.name, "inject bytes")  # type: ignore[attr-defined]
+        self._pty.write(bytes(data), self.write_timeout)  # type: ignore[union-attr]

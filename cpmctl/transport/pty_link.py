@@ -6,12 +6,12 @@ The emulator (or a test) opens a ``PtyLink``; the controller opens
 
 from __future__ import annotations
 
-from .errors import LinkClosedError, LinkOpenError
+from .errors import LinkOpenError
 from .framed_stream import FramedStreamLink
-from .pty_end import PtyEnd
+from .pty_end import PtyDeviceEnd, PtyEnd
 
 
-class PtyLink(FramedStreamLink):
+class PtyLink(PtyDeviceEnd, FramedStreamLink):
     """Frames over the master side of a pty. ``slave_path`` is valid once open.
     ``write_timeout``: how long a send may wait for a peer that does not read."""
 
@@ -29,18 +29,6 @@ class PtyLink(FramedStreamLink):
         self.slave_path = self._pty.slave_path
         self.name = f"pty:{self.slave_path}"
         self._reset_stream()
-
-    def _close_impl(self) -> None:
-        pty, self._pty = self._pty, None
-        if pty is not None:
-            pty.close()
-
-    def inject_raw(self, data: bytes) -> None:
-        """Write ``data`` to the peer as it is, bypassing the protocol: fault injection for
-        SIL tests (line noise, truncated or corrupted frames)."""
-        if not self.is_open:
-            raise LinkClosedError(self.name, "inject bytes")
-        self._pty.write(bytes(data), self.write_timeout)
 
     def _read_bytes(self, timeout: float | None) -> bytes:
         try:

@@ -28,8 +28,8 @@ from collections import deque
 from firmware_protocol import Frame
 
 from .base import Link
-from .errors import LinkClosedError, LinkOpenError
-from .pty_end import PtyEnd
+from .errors import LinkOpenError
+from .pty_end import PtyDeviceEnd, PtyEnd
 
 OK = b"\r"
 BELL = b"\a"
@@ -152,7 +152,7 @@ class SlcanAdapterCore:
         return BELL
 
 
-class SlcanPtyAdapter(Link):
+class SlcanPtyAdapter(PtyDeviceEnd, Link):
     """An slcan adapter served on a new pty. ``recv()`` yields the frames the host transmits
     (and answers its commands on the way); ``send(frame)`` delivers a bus frame to the host.
     The owner must keep calling ``recv`` so that commands (such as V) get answered."""
@@ -184,18 +184,6 @@ class SlcanPtyAdapter(Link):
         self.name = f"slcan-adapter:{self.slave_path}"
         self.core = SlcanAdapterCore(self._version, self._serial_number)
         self._ready.clear()
-
-    def _close_impl(self) -> None:
-        pty, self._pty = self._pty, None
-        if pty is not None:
-            pty.close()
-
-    def inject_raw(self, data: bytes) -> None:
-        """Write ``data`` to the peer as it is, bypassing the protocol: fault injection for
-        SIL tests (line noise, truncated or corrupted frames)."""
-        if not self.is_open:
-            raise LinkClosedError(self.name, "inject bytes")
-        self._pty.write(bytes(data), self.write_timeout)
 
     def _send_impl(self, frame: Frame) -> None:
         line = self.core.deliver(frame)
