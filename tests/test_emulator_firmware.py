@@ -103,6 +103,7 @@ def test_watchdog_fed_only_by_voltage_commands():
             break
     assert fw.state == F and fw.faults == Fault.WATCHDOG
     assert 0.050 < t <= 0.052
+    assert fw.trip_time == t and fw.trip_previous_check == pytest.approx(t - 0.001)  # the first check after
     assert fw.status().heartbeat_counter == k  # heartbeats are echoed, they just do not feed it
     assert any(isinstance(m, Status) and m.faults & Fault.WATCHDOG for m in out)  # STATUS at once
 

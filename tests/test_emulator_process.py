@@ -106,14 +106,17 @@ def test_watchdog_when_the_controller_is_killed_mid_motion(tmp_path, repo):
                 st = client.request({"cmd": "status"})
                 queries += 1
         wd = st["watchdog"]
-        period, timeout = 0.001, wd["timeout_s"]
+        timeout = wd["timeout_s"]
         assert st["state"] == "FAULT" and [f["code"] for f in st["faults"]] == ["WATCHDOG"]
         assert st["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0]
-        assert wd["last_feed_s"] < t_kill + 0.005  # the last command came from the controller (or was in flight)
-        # the emulator checks every period: it trips within timeout + 1 period of the last
-        # command; 10 ms more are allowed for the OS scheduling this loaded test machine
-        assert timeout <= wd["tripped_after_feed_s"] <= timeout + period + 0.010, wd
-        assert wd["tripped_at_s"] - t_kill <= timeout + period + 0.010
+        # The status queries kept coming, far closer together than the timeout, and it still
+        # tripped: they do not feed it (the firmware unit tests show the same without a clock).
+        # It trips at its first watchdog check after the deadline: the check before the trip still
+        # saw a fresh feed. (How late that check comes is the OS's scheduling of the emulator on a
+        # shared machine, not the firmware's logic, so no wall-clock bound is asserted here.)
+        assert wd["tripped_after_feed_s"] > timeout, wd
+        assert wd["check_before_trip_s"] - wd["last_feed_s"] <= timeout, wd
+        assert wd["tripped_at_s"] > wd["check_before_trip_s"], wd
         assert queries > 10
     finally:
         ctl.kill()
@@ -121,7 +124,9 @@ def test_watchdog_when_the_controller_is_killed_mid_motion(tmp_path, repo):
         rc, out, err = stop_emulator(emu)
     assert rc == 0 and out == ""
     assert not link.exists() and not link.is_symlink() and not sock.exists()
-    print(f"watchdog tripped {wd['tripped_after_feed_s'] * 1e3:.2f} ms after the last command", file=sys.stderr)
+    print(f"watchdog tripped {wd['tripped_after_feed_s'] * 1e3:.2f} ms after the last command, "
+          f"{(wd['tripped_at_s'] - wd['check_before_trip_s']) * 1e3:.2f} ms after the previous check",
+          file=sys.stderr)
 
 
 class SlcanHost:

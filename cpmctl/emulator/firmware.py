@@ -91,6 +91,8 @@ class FirmwareTwin:
         self._feed_plant: float | None = None
         self.trip_time: float | None = None  # wall time of the last watchdog trip
         self.trip_age: float | None = None  # wall time from the last feed to that trip
+        self.trip_previous_check: float | None = None  # wall time of the check before that trip
+        self._last_check: float | None = None  # wall time of the last watchdog check (tick)
         self._next_status: float | None = None
 
     # --- queries -------------------------------------------------------------------------------
@@ -177,10 +179,12 @@ class FirmwareTwin:
     def tick(self, now: float, plant_time: float) -> list[Message]:
         """Watchdog and periodic STATUS. Call at least once per control period."""
         out: list[Message] = []
+        previous_check, self._last_check = self._last_check, now
         if self.state == DeviceState.ENABLED and self._watchdog_expired(now, plant_time):
             self.counters["watchdog_trips"] += 1
             self.trip_time = now
             self.trip_age = None if self._feed_wall is None else now - self._feed_wall
+            self.trip_previous_check = previous_check
             out.extend(self.latch(Fault.WATCHDOG, "no voltage command within "
                                   f"{self.watchdog_timeout * 1e3:g} ms while enabled", now))
         due = self._next_status
