@@ -87,7 +87,12 @@ controllers:
 # =================================================================================================
 loop:
   rate_hz: 1000.0              # control rate
-  spin_us: 200.0               # sleep until this long before each deadline, then spin to it
+  # Sleep until spin_us before each deadline, then spin (busy-wait) to it. 950 us of a 1 ms period
+  # is a busy-wait: measured on a 2-core VM (`cpmctl bench --json`, host_floor), a thread that
+  # sleeps wakes 200-600 us late (the vCPU halts and the hypervisor is slow to bring it back), so
+  # a 200 us spin gave period_error_us_p99 380-810 us and a busy-wait ~1 us. The loop thread then
+  # takes one core; on a PREEMPT_RT machine, or to share a development machine, 200 is enough.
+  spin_us: 950.0
   max_consecutive_misses: 20   # FAULT (LOOP_OVERRUN) after this many consecutive missed cycles
   realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
     sched_fifo: false

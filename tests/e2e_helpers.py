@@ -147,10 +147,14 @@ def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     data["loop"]["max_consecutive_misses"] = 1000
     data["safety"]["stale_cycles"] = 200
     data["transport"]["watchdog_timeout"] = 0.5
-    # A descheduled real-time emulator answers the commands queued meanwhile with its last sample,
-    # then catches up several plant periods at once, so one reply can carry many periods of motion
-    # (real firmware samples on each command). The rate checks are tested in-process; here they
-    # are widened so that a starved emulator is not taken for a broken encoder.
+    # A descheduled real-time emulator shares the periods it missed out among the commands it
+    # finds queued (one period each), but when the daemon was descheduled too, the commands it
+    # sent before and after its own stall arrive together and one reply still carries many
+    # periods of motion (real firmware samples each command as it arrives). The rate checks are
+    # tested in-process; here they are widened so that a starved emulator is not taken for a
+    # broken encoder. Likewise pyserial reports a write that finished while this process was
+    # descheduled for over 0.2 s as timed out (slcan): not a bus error on this machine.
+    data["safety"]["max_bus_errors"] = 1000
     data["estimator"]["max_extension_rate"] = 5.0
     data["estimator"]["max_waist_rate"] = 50.0
     for key, value in sections.items():

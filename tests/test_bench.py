@@ -39,8 +39,16 @@ def test_bench_json_quick_reports_every_key():
         if key.startswith("jit_"):  # --quick skips the cold compile
             assert result[key] is None, key
             continue
-        assert isinstance(result[key], float) and result[key] > 0, key
+        assert isinstance(result[key], float) and result[key] >= 0, key
     assert isinstance(result["missed_cycles"], int) and result["missed_cycles"] >= 0
+    runs = result["realtime_runs"]  # --quick: one run; the headline numbers are the runs' medians
+    assert len(runs) == 1 and runs[0]["period_error_us_p99"] == result["period_error_us_p99"]
+    assert runs[0]["mode_at_end"] in ("PATH", "FAULT") and isinstance(runs[0]["faults"], list)
+    prof = result["realtime_profile"]
+    assert prof["spin_us_from"] == "config" and prof["emulator_busy_poll"] is True
+    floor = result["host_floor"]
+    assert floor["floor_spin_us"] == prof["spin_us"] and floor["floor_missed_cycles"] >= 0
+    assert floor["host_gap_max_us"] >= 0 and 0 <= floor["host_time_lost_fraction"] <= 1
     assert result["cycle_us_p99"] >= result["cycle_us_median"]
     assert set(result["goals"]) == {"cycle_us_median", "period_error_us_p99"}
     m = result["machine"]
@@ -57,3 +65,11 @@ def test_bench_rejects_unknown_parts(capsys):
 def test_bench_rejects_a_non_positive_run_length(capsys):
     assert main(["bench", "--only", "realtime", "--seconds", "0"]) == 2
     assert "--seconds must be > 0" in capsys.readouterr().err
+    assert main(["bench", "--only", "realtime", "--runs", "0"]) == 2
+    assert "--runs must be >= 1" in capsys.readouterr().err
+
+
+def test_bench_names_a_spin_that_does_not_fit_the_period(capsys):
+    assert main(["bench", "--only", "realtime", "--spin-us", "1000"]) == 2
+    err = capsys.readouterr().err
+    assert "--spin-us must be >= 0 and shorter than the period (1000 us" in err and err.count("\n") == 1

@@ -26,7 +26,9 @@ RATE = 200.0  # Hz: light on a shared machine; the logic is rate-independent
 @pytest.fixture(scope="module")
 def live(tmp_path_factory, repo):
     control = load_control(str(repo / "config" / "controller.yaml"))
-    rt = RuntimeSections(loop=LoopConfig(rate_hz=RATE, spin_us=0.0))
+    # No overrun fault on a shared machine: one stall of this thread would latch it for every
+    # later test in the module (LOOP_OVERRUN itself is tested on a fake clock).
+    rt = RuntimeSections(loop=LoopConfig(rate_hz=RATE, spin_us=0.0, max_consecutive_misses=10**6))
     fw = FirmwareDouble(reading_of(control.model, Q0))
     fw.open()
     ctl = Controller(control, rt, fw)

@@ -190,7 +190,7 @@ def test_estop_gives_zero_volts_at_once(rig):
     r = ctl(rig, "estop")
     assert r.returncode == 0 and "DISABLED" in r.stdout
     u = wait_for(lambda: (lambda v: v if all(x == 0.0 for x in v) else None)(
-        status(emu_sock)["applied_voltage_V"]), 1.0, "0 V at the emulator")
+        status(emu_sock)["applied_voltage_V"]), 5.0, "0 V at the emulator")  # same cycle: test_runtime_modes
     assert u == [0.0, 0.0, 0.0, 0.0]
     assert status(emu_sock)["state"] == "DISABLED"
     assert status(rig["sock"])["u"] == [0.0, 0.0, 0.0, 0.0]
@@ -223,7 +223,7 @@ def test_cable_pull_faults_with_zero_volts_and_a_dump_then_reset_and_start_work(
     assert f["code"] == "ENCODER_STALE" and "(limit 200)" in f["reason"]
     assert s["u"] == [0.0, 0.0, 0.0, 0.0]  # commanded at once
     # the cable is cut, so the emulator's own watchdog (0.5 s here) takes it to 0 V
-    wait_for(lambda: status(emu_sock)["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0], 2.0, "0 V at the emulator")
+    wait_for(lambda: status(emu_sock)["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0], 10.0, "0 V at the emulator")
     # a flight-recorder dump exists in the state directory
     state = str(rig["tmp"] / "controller-state")
     r = wait_for(lambda: (lambda x: x if "encoder_stale" in x.stdout else None)(
@@ -275,8 +275,10 @@ def test_sigkill_of_the_daemon_trips_the_emulator_watchdog(rig):
     time.sleep(0.5)
     d.send_signal(signal.SIGKILL)
     d.wait(10)
-    e = wait_for(lambda: (lambda x: x if x["watchdog_tripped"] else None)(status(emu_sock)), 2.0,
+    e = wait_for(lambda: (lambda x: x if x["watchdog_tripped"] else None)(status(emu_sock)), 10.0,
                  "the emulator's watchdog to trip")
+    wd = e["watchdog"]  # at its first check after the deadline (the emulator's own clock)
+    assert wd["tripped_after_feed_s"] > wd["timeout_s"] >= wd["check_before_trip_s"] - wd["last_feed_s"], wd
     assert e["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0]
     assert any(f["code"] == "WATCHDOG" for f in e["faults"])
 

@@ -63,7 +63,7 @@ def test_over_slcan_start_converges_onto_the_circle(rig):
 def test_over_slcan_estop_gives_zero_volts(rig):
     r = cli("--socket", rig["sock"], "estop")
     assert r.returncode == 0
-    wait_for(lambda: status(rig["emu_sock"])["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0], 1.0, "0 V")
+    wait_for(lambda: status(rig["emu_sock"])["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0], 5.0, "0 V")
     assert status(rig["emu_sock"])["state"] == "DISABLED"
 
 

@@ -11,6 +11,7 @@ import pytest
 
 from cpmctl.config.emulator import load_emulator
 from cpmctl.emulator.device import REALTIME, EmulatedDevice
+from cpmctl.emulator.faults import SEND
 from cpmctl.emulator.inprocess import InProcessEmulator
 from cpmctl.transport import LinkBusError
 from firmware_protocol import (
@@ -26,6 +27,7 @@ from firmware_protocol import (
     VersionAnswer,
     VersionRequest,
     VoltageCommand,
+    WatchdogConfig,
     encode,
 )
 
@@ -68,9 +70,11 @@ class Host:
                 self.version = msg
         return fresh
 
-    def start(self, enable: bool = True) -> None:
+    def start(self, enable: bool = True, watchdog: float | None = None) -> None:
         self.send(VersionRequest())
         self.drain()
+        if watchdog is not None:  # before ENABLE: refused while enabled
+            self.send(WatchdogConfig(watchdog))
         if enable:
             self.send(DeviceCommand(CommandCode.ENABLE))
             self.drain()
@@ -223,3 +227,49 @@ def test_realtime_clock_advances_with_the_wall_clock(scenarios):
     dev.update(t + 0.0515)
     assert not dev.firmware.enabled and dev.firmware.watchdog_tripped
     np.testing.assert_array_equal(dev.applied_voltage, 0.0)
+
+
+def _encoder_seqs(out):
+    """(seq, shoulder extension [m]) of the EncoderA replies among a device's outgoing items."""
+    dec = CountingDecoder()
+    msgs = [dec.decode(frame) for kind, frame in out if kind == SEND]
+    return [(m.seq, m.shoulder_extension) for m in msgs if isinstance(m, EncoderA)]
+
+
+def test_realtime_paces_commands_found_queued_after_a_stall(scenarios):
+    """A descheduled emulator finds 5 periods due and 5 VOLTAGE_CMDs queued (the controller kept
+    its 1 kHz): each command is answered one plant period after the one before, as the firmware
+    on its microcontroller would have, not all with one sample 5 periods newer."""
+    dev = EmulatedDevice(scenarios["nominal"], REALTIME)
+    t = 100.0
+    dev.update(t)
+    dev.receive(encode(VersionRequest()), t)
+    dev.receive(encode(DeviceCommand(CommandCode.ENABLE)), t)
+    dev.receive(encode(VoltageCommand(0, (0.0, 8.0, 0.0, 0.0))), t)
+    dev.update(t + 0.0201)  # moving: 20 periods at 8 V on the shoulder
+    assert dev.cycle == 20
+    now = t + 0.0251  # 5 periods due, nothing run
+    cycles, replies = [], []
+    for k in range(5):
+        out = dev.receive(encode(VoltageCommand(1 + k, (0.0, 8.0, 0.0, 0.0))), now, queued_after=4 - k)
+        cycles.append(dev.cycle)
+        replies += _encoder_seqs(out)
+    assert cycles == [21, 22, 23, 24, 25]  # one period before each, the last one up to date
+    assert [s for s, _ in replies] == [1, 2, 3, 4, 5]
+    steps = np.diff([d for _, d in replies])  # the shoulder actuator's reading, period by period
+    assert np.all(steps != 0.0) and np.ptp(steps) < 0.5 * np.abs(steps).mean()  # even steps, no jump
+    assert dev.counters["paced_commands"] == 4
+    assert dev.update(now) is not None and dev.cycle == 25  # nothing left to catch up
+
+
+def test_realtime_runs_every_period_due_before_a_lone_late_command(scenarios):
+    """One command after the same stall: the firmware would have run all 5 periods by the time it
+    arrived, so its reply carries the newest sample."""
+    dev = EmulatedDevice(scenarios["nominal"], REALTIME)
+    t = 100.0
+    dev.update(t)
+    dev.receive(encode(DeviceCommand(CommandCode.ENABLE)), t)
+    dev.update(t + 0.0201)
+    out = dev.receive(encode(VoltageCommand(1, (0.0, 0.0, 0.0, 0.0))), t + 0.0251)
+    assert dev.cycle == 25 and [s for s, _ in _encoder_seqs(out)] == [1]
+    assert dev.counters["paced_commands"] == 0

@@ -25,8 +25,10 @@ from firmware_protocol import (
     EncoderA,
     EncoderB,
     Status,
+    VersionAnswer,
     VersionRequest,
     VoltageCommand,
+    WatchdogConfig,
     encode,
 )
 
@@ -100,11 +102,11 @@ def test_watchdog_when_the_controller_is_killed_mid_motion(tmp_path, repo):
             os.kill(ctl.pid, signal.SIGKILL)
             t_kill = time.monotonic()
             # Status queries alone, as fast as we can send them, must not keep it alive.
-            queries = 0
+            feeds = []  # last_feed_s of every reply after the kill
             while not st["watchdog_tripped"]:
                 assert time.monotonic() - t_kill < 5.0, st
                 st = client.request({"cmd": "status"})
-                queries += 1
+                feeds.append(st["watchdog"]["last_feed_s"])
         wd = st["watchdog"]
         timeout = wd["timeout_s"]
         assert st["state"] == "FAULT" and [f["code"] for f in st["faults"]] == ["WATCHDOG"]
@@ -117,7 +119,8 @@ def test_watchdog_when_the_controller_is_killed_mid_motion(tmp_path, repo):
         assert wd["tripped_after_feed_s"] > timeout, wd
         assert wd["check_before_trip_s"] - wd["last_feed_s"] <= timeout, wd
         assert wd["tripped_at_s"] > wd["check_before_trip_s"], wd
-        assert queries > 10
+        # queries answered while it ran on towards the trip did not move its last feed
+        assert feeds.count(wd["last_feed_s"]) >= 2, feeds
     finally:
         ctl.kill()
         ctl.wait()
@@ -135,31 +138,42 @@ class SlcanHost:
         self.dec, self.asm = CountingDecoder(), CycleAssembler()
         self.statuses, self.bus_errors, self.seq = [], [], 0
 
-    def drain(self, wait=0.03):
-        """Frames until a cycle is complete, `wait` has passed, or 20 ms of silence after the first
-        frame (the watchdog gives the host only 50 ms between cycles)."""
+    def _next(self, timeout):
+        try:
+            return self.link.recv(timeout)
+        except LinkBusError as err:
+            self.bus_errors.append(err.kind)
+            return None
+
+    def _malformed(self):
+        return self.link.counters.get("rx_malformed", 0)
+
+    def drain(self, wait=5.0):
+        """This cycle's two encoder frames: until both arrived (a complete cycle), or the ones
+        missing are lines python-can could not parse (an injected corruption), or ``wait``. By
+        count, not by silence: a descheduled process must not turn into a lost cycle."""
         fresh = None
-        got = False
+        seen, malformed0 = 0, self._malformed()
         deadline = time.monotonic() + wait
-        while time.monotonic() < deadline:
-            try:
-                f = self.link.recv(0.02)
-            except LinkBusError as err:
-                self.bus_errors.append(err.kind)
-                continue
-            if f is None:
-                if got:
-                    break
-                continue
-            got = True
-            m = self.dec.decode(f)
+        while fresh is None and seen + self._malformed() - malformed0 < 2 and time.monotonic() < deadline:
+            m = self.dec.decode(f) if (f := self._next(0.02)) is not None else None
             if isinstance(m, (EncoderA, EncoderB)):
+                seen += 1
                 fresh = self.asm.feed(m) or fresh
-                if fresh is not None:
-                    break  # the cycle is complete
             elif isinstance(m, Status):
                 self.statuses.append(m)
         return fresh
+
+    def await_message(self, pred, wait=5.0):
+        """The first message for which ``pred`` is true (STATUS messages are kept), or None."""
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            m = self.dec.decode(f) if (f := self._next(0.02)) is not None else None
+            if isinstance(m, Status):
+                self.statuses.append(m)
+            if m is not None and pred(m):
+                return m
+        return None
 
     def cycle(self, u=(0.0, 0.0, 0.0, 0.0)):
         self.link.send(encode(VoltageCommand(self.seq, u)))
@@ -174,7 +188,10 @@ def test_slcan_across_processes_with_faults_injected_through_the_socket(tmp_path
     try:
         host = SlcanHost(link)
         host.link.send(encode(VersionRequest()))
-        host.drain(0.3)
+        assert host.await_message(lambda m: isinstance(m, VersionAnswer)) is not None
+        # 1 s, not the 50 ms default: the watchdog runs on the wall clock even in lock-step, and
+        # this host (python-can's slcan) must not trip it by being descheduled on a loaded machine.
+        host.link.send(encode(WatchdogConfig(1.0)))
         host.link.send(encode(DeviceCommand(CommandCode.ENABLE)))  # the watchdog runs from here:
         for _ in range(20):  # cycle at once
             cyc = host.cycle((0.0, 3.0, 0.0, 0.0))
@@ -186,7 +203,7 @@ def test_slcan_across_processes_with_faults_injected_through_the_socket(tmp_path
         assert host.link.counters.get("rx_malformed") == 2  # python-can could not parse 2 lines
         assert host.asm.counters["incomplete"] + host.asm.counters["lost"] >= 1
         host.link.send(encode(DeviceCommand(CommandCode.DISABLE)))  # before we stop cycling
-        host.drain(0.1)
+        assert host.await_message(lambda m: isinstance(m, Status) and m.state == DeviceState.DISABLED)
         bad = request(str(sock), {"cmd": "inject", "kind": "teleport"})
         assert not bad["ok"] and "kind" in bad["error"] and "teleport" in bad["error"]
         out = subprocess.run([PY, "-m", "cpmctl", "--socket", str(sock), "status", "--json"],

@@ -29,17 +29,20 @@ def wait_cycle(host, u=(0.0, 0.0, 0.0, 0.0), timeout=2.0):
     return None
 
 
-def test_server_on_a_virtual_bus(tmp_path, repo):
+@pytest.mark.parametrize("busy_poll", [False, True], ids=["sleeps", "busy-polls"])
+def test_server_on_a_virtual_bus(tmp_path, repo, busy_poll):
     cfg = load_emulator(str(repo / "config" / "emulator-nominal.yaml"))
     channel = f"emu-server-{id(tmp_path)}"
     sock = str(tmp_path / "emu.sock")
-    server = EmulatorServer(cfg, "virtual", channel, sock, "lockstep").start()
+    server = EmulatorServer(cfg, "virtual", channel, sock, "lockstep", busy_poll=busy_poll).start()
     stop = threading.Event()
     loop = threading.Thread(target=server.serve, args=(stop,), daemon=True)
     loop.start()
     host = Host(CanLink("virtual", channel).open())
     try:
-        host.start()
+        # a 1 s watchdog: in lock-step it still runs on the wall clock, and this process may be
+        # descheduled for tens of ms on a loaded machine (the watchdog is tested without a clock)
+        host.start(watchdog=1.0)
         deadline = time.monotonic() + 2.0
         while not host.statuses and time.monotonic() < deadline:
             host.drain()

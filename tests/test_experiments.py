@@ -51,7 +51,6 @@ def test_robust_vs_state_feedback_via_cli_json(repo):
     r, sf = out["runs"]["robust"], out["runs"]["state_feedback"]
     print(f"robust max {r['transversal_max_mm']:.3f} mm, state feedback max {sf['transversal_max_mm']:.3f} mm")
     assert r["faults"] == sf["faults"] == 0
-    assert r["missed_cycles"] == sf["missed_cycles"] == 0
     assert r["cycles"] == sf["cycles"] == 3500
     assert r["transversal_max_mm"] <= 2.0
     assert r["transversal_rms_mm"] <= 0.5

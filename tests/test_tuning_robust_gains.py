@@ -75,5 +75,5 @@ def test_hardest_seed0_sweep_plant_stays_within_3mm(repo, cfg_path):
     m, _ = run_once(control, rt, cfg, exp, robust, exp.duration_s)
     print(f"\nworst seed-0 plant: robust transversal max {m['transversal_max_mm']:.2f} mm, "
           f"rms {m['transversal_rms_mm']:.2f} mm, voltage TV {m['voltage_tv_V_per_s']:.0f} V/s")
-    assert m["faults"] == 0 and m["missed_cycles"] == 0
+    assert m["faults"] == 0  # (lock-step: no wall clock, so no missed cycles to check)
     assert m["transversal_max_mm"] <= 3.0

@@ -1,12 +1,14 @@
-"""`cpmctl bench [--json] [--quick] [--only law,cycle,realtime] [--seconds S]`: measured speeds.
+"""`cpmctl bench [--json] [--quick] [--only law,cycle,realtime] [--seconds S] [--runs N]`: measured speeds.
 
 Prints ONE JSON object (``--json``) merging the law benchmark (:mod:`cpmctl.bench.law`: law_us_median,
 law_numpy_us_median, law_speedup, jit_compile_cold_s, jit_load_warm_s, ...), the whole-cycle
 benchmark (:func:`cpmctl.bench.cycle.run_cycle`: cycle_us_median, cycle_us_p99) and the
-real-time run against an emulator process (:func:`cpmctl.bench.cycle.run_realtime`:
-period_error_us_p99, missed_cycles), plus machine info. Progress goes to stderr.
+real-time runs against an emulator process (:func:`cpmctl.bench.realtime.run_realtime`:
+period_error_us_p99, missed_cycles as medians over --runs runs, each run, the profile, and the
+host floor: what this machine lets an empty loop do), plus machine info. Progress goes to stderr.
 
-``--quick`` runs every part briefly and skips the JIT cold-compile timing (its keys are null).
+``--quick`` runs every part briefly (one 2 s real-time run) and skips the JIT cold-compile timing
+(its keys are null).
 A part that cannot run here (e.g. no emulator) is reported under ``"unavailable"`` with the
 reason, and its keys are null; the exit status is then 1. This is a benchmark, not a test: the
 goals (cycle_us_median <= 50, period_error_us_p99 <= 100 on an idle machine) are reported under
@@ -50,6 +52,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--transport", choices=("serial", "slcan"), default="serial", help="real-time run's link")
     p.add_argument("--fifo", type=int, metavar="PRIO", default=None,
                    help="real-time run with the daemon's loop SCHED_FIFO at PRIO + mlockall (opt-in; needs permission)")
+    p.add_argument("--runs", type=int, default=None, metavar="N",
+                   help="real-time runs, reported as medians (default 3, --quick 1)")
+    p.add_argument("--spin-us", type=float, default=None, metavar="US",
+                   help="real-time run with this loop.spin_us instead of the config's")
+    p.add_argument("--emulator-sleeps", action="store_true",
+                   help="real-time run with the emulator sleeping between frames (default: it busy-polls, as firmware)")
     p.set_defaults(run=run)
 
 
@@ -68,6 +76,12 @@ def run(args: argparse.Namespace) -> int:
     seconds = args.seconds if args.seconds is not None else (2.0 if args.quick else 10.0)
     if not seconds > 0:
         raise CommandError(f"bench --seconds must be > 0, got {seconds:g}")
+    runs = args.runs if args.runs is not None else (1 if args.quick else 3)
+    if runs < 1:
+        raise CommandError(f"bench --runs must be >= 1, got {runs}")
+    if args.spin_us is not None and "realtime" in parts:
+        _check_spin(args.spin_us, args.config or str(cyc.DEFAULT_CONTROLLER))
+    args.runs = runs
     result: dict = {}
     unavailable: dict[str, str] = {}
     started = time.monotonic()
@@ -102,6 +116,16 @@ def run(args: argparse.Namespace) -> int:
     return 1 if unavailable else 0
 
 
+def _check_spin(spin_us: float, config: str) -> None:
+    from cpmctl.config.controller import load_controller
+    from cpmctl.config.runtime import runtime_sections
+
+    period_us = runtime_sections(load_controller(config)).loop.period * 1e6
+    if not 0.0 <= spin_us < period_us:
+        raise CommandError(f"bench --spin-us must be >= 0 and shorter than the period ({period_us:g} us, "
+                           f"loop.rate_hz of {config}), got {spin_us:g}")
+
+
 def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
     from cpmctl.bench import cycle as cyc
 
@@ -115,8 +139,12 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
     if part == "cycle":
         n, warm = (1000, 200) if args.quick else (10000, 1000)
         return cyc.run_cycle(cycles=n, warmup=warm, controller_config=args.config, emulator_config=args.emulator_config)
-    return cyc.run_realtime(seconds=seconds, controller_config=args.config, emulator_config=args.emulator_config,
-                            transport=args.transport, fifo_priority=args.fifo)
+    from cpmctl.bench.realtime import run_realtime
+
+    return run_realtime(seconds=seconds, runs=args.runs, controller_config=args.config,
+                        emulator_config=args.emulator_config, transport=args.transport, fifo_priority=args.fifo,
+                        spin_us=args.spin_us, emulator_busy_poll=not args.emulator_sleeps,
+                        floor_seconds=0.5 if args.quick else 2.0)
 
 
 def _print_table(result: dict) -> None:

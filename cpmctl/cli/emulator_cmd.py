@@ -1,7 +1,7 @@
 """`cpmctl emulator`: serve the emulated CPM (true plant + firmware twin) to a controller.
 
     cpmctl emulator --config config/emulator.yaml --transport serial|slcan|virtual --link PATH
-                    [--socket PATH] [--clock lockstep|realtime]
+                    [--socket PATH] [--clock lockstep|realtime] [--busy-poll]
 
 serial and slcan create a pty and make PATH a symlink to it (removed on exit); the daemon opens
 PATH as its serial port, or with python-can's slcan interface. ``--socket`` serves the status
@@ -28,6 +28,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--socket", dest="emulator_socket", metavar="PATH", help="status / fault-injection socket")
     p.add_argument("--clock", choices=CLOCKS, default=REALTIME,
                    help="realtime: the plant runs on the wall clock; lockstep: one period per voltage command")
+    p.add_argument("--busy-poll", action="store_true",
+                   help="poll the link without sleeping (burns a core; steadier timing on a VM)")
     p.set_defaults(run=run)
 
 
@@ -44,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        with EmulatorServer(cfg, args.transport, args.link, socket_path, args.clock) as server:
+        with EmulatorServer(cfg, args.transport, args.link, socket_path, args.clock,
+                            busy_poll=args.busy_poll) as server:
             where = f"{args.link} -> {server.slave_path}" if server.slave_path else f"channel {args.link}"
             sock = f", status socket {socket_path}" if socket_path else ""
             print(f"cpmctl emulator: ready: {args.transport} on {where}{sock}, clock {args.clock}, "

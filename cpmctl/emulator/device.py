@@ -8,7 +8,9 @@ own: ``now`` (monotonic wall time [s]) is passed in. Two clock modes:
   drops it as stale: the controller's cycle happened), and the encoder reply carries the state
   at the end of that period. Deterministic, as fast as the CPU allows.
 * **real-time**: :meth:`update` advances the plant on the wall clock, one period per period
-  elapsed; a VOLTAGE_CMD only sets the voltage and is answered with the newest encoder sample.
+  elapsed; a VOLTAGE_CMD only sets the voltage and is answered with the newest encoder sample
+  (the periods that ended before it arrived run first; commands found queued together after
+  the emulator was descheduled are answered one period apart, see :meth:`_pace`).
   A late controller is simply late: its previous voltage (or 0 V after the watchdog) stays on.
 
 Latency: a voltage command takes effect ``latency_periods`` plant cycles after it was received.
@@ -53,7 +55,7 @@ class EmulatedDevice:
         self.reading = [0.0] * 4  # the newest encoder reading (protocol axes)
         self.encoder_fault = [False] * 4
         self.voltage_limited = [False] * 4
-        self.counters = {"rx_frames": 0, "tx_frames": 0, "replies": 0, "late_periods": 0}
+        self.counters = {"rx_frames": 0, "tx_frames": 0, "replies": 0, "late_periods": 0, "paced_commands": 0}
         self._t0: float | None = None  # real-time: wall time of plant time 0
         self._was_silent = False
         self._sample()
@@ -72,13 +74,17 @@ class EmulatedDevice:
         return self._applied.copy()
 
     # --- inputs ----------------------------------------------------------------------------------
-    def receive(self, frame: Frame, now: float) -> list[Outgoing]:
-        """One frame from the host."""
+    def receive(self, frame: Frame, now: float, queued_after: int = 0) -> list[Outgoing]:
+        """One frame from the host. ``queued_after``: real time only, how many more VOLTAGE_CMDs
+        were read with this one and wait behind it (see :meth:`_pace`)."""
         self.counters["rx_frames"] += 1
         out: list[Outgoing] = []
-        handshake = self.clock == LOCKSTEP and frame.can_id == MsgId.VOLTAGE_CMD
+        is_voltage = frame.can_id == MsgId.VOLTAGE_CMD
+        handshake = is_voltage and self.clock == LOCKSTEP
         if handshake:
             self._begin_cycle(now, out)
+        elif is_voltage and self.clock == REALTIME:
+            self._pace(now, queued_after, out)
         fate = self.faults.take_in(frame)
         accepted = None
         if fate == "pass":
@@ -104,20 +110,43 @@ class EmulatedDevice:
         """Timers: the watchdog and periodic STATUS; in real time also the plant's periods."""
         out: list[Outgoing] = []
         if self.clock == REALTIME:
-            if self._t0 is None:
-                self._t0 = now - self.plant_time
-            due = int((now - self._t0) / self.period) - self.cycle
-            if due > MAX_CATCH_UP:
-                self.counters["late_periods"] += due - MAX_CATCH_UP
-                self._t0 += (due - MAX_CATCH_UP) * self.period
-                due = MAX_CATCH_UP
-            for _ in range(due):
-                self._begin_cycle(now, out)
-                self._step(now, out)
-                out.extend(self.faults.release(self.cycle))
+            self._advance(self._periods_due(now), now, out)
         self._emit_messages(self.firmware.tick(now, self.plant_time), out)
         self._cut_if_disabled()
         return out
+
+    def _periods_due(self, now: float) -> int:
+        """Real time: plant periods whose end has passed on the wall clock but not been run."""
+        if self._t0 is None:
+            self._t0 = now - self.plant_time
+        due = int((now - self._t0) / self.period) - self.cycle
+        if due > MAX_CATCH_UP:
+            self.counters["late_periods"] += due - MAX_CATCH_UP
+            self._t0 += (due - MAX_CATCH_UP) * self.period
+            due = MAX_CATCH_UP
+        return due
+
+    def _advance(self, periods: int, now: float, out: list[Outgoing]) -> None:
+        for _ in range(periods):
+            self._begin_cycle(now, out)
+            self._step(now, out)
+            out.extend(self.faults.release(self.cycle))
+
+    def _pace(self, now: float, queued_after: int, out: list[Outgoing]) -> None:
+        """Real time, before a VOLTAGE_CMD: run the periods that ended before it arrived.
+
+        The firmware on its microcontroller samples the encoders when each command arrives, one
+        period apart. An emulator process that the host descheduled finds several commands
+        queued and several periods due at once; answering them all with one sample would show
+        the controller a jump of several periods of motion between two samples 1 ms apart. So
+        the periods due are shared out: all but ``queued_after`` of them run before this
+        command, and each command behind it gets one more (its sample one period later).
+        """
+        due = self._periods_due(now)
+        if due > queued_after:
+            self._advance(due - queued_after, now, out)
+        if queued_after and due:
+            self.counters["paced_commands"] += 1
 
     def next_deadline(self, now: float) -> float:
         """Real time: the wall time of the next plant period (lock-step: now + one period)."""

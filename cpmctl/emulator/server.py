@@ -10,8 +10,9 @@ For the ptys, PATH becomes a symlink to the pty's slave, like socat's ``pty,link
 removed on exit. An existing PATH is replaced only if it is a stale symlink (its target is gone).
 
 One loop thread owns the device: it waits for frames until the next plant period (real time)
-or timer check (lock-step), feeds them to :class:`~cpmctl.emulator.device.EmulatedDevice`, and
-sends what comes out. The status socket (its own thread, :mod:`cpmctl.ipc`) reads a status
+or timer check (lock-step), or with ``busy_poll`` polls without sleeping (a microcontroller
+never sleeps; on a VM a sleeping process wakes hundreds of microseconds late), feeds them to
+:class:`~cpmctl.emulator.device.EmulatedDevice`, and sends what comes out. The status socket (its own thread, :mod:`cpmctl.ipc`) reads a status
 snapshot and schedules faults under the same lock; it never feeds the watchdog.
 """
 
@@ -30,6 +31,7 @@ from cpmctl.emulator.outlets import ErrorFrameCanLink, make_outlet
 from cpmctl.errors import CommandError, ConfigError, TransportError
 from cpmctl.ipc import JsonLineServer
 from cpmctl.transport import PtyLink, SlcanPtyAdapter
+from firmware_protocol import MsgId
 
 TIMER_PERIOD = 0.001  # s: lock-step timer checks (watchdog on the wall clock, periodic STATUS)
 MAX_FRAMES_PER_PASS = 256
@@ -64,7 +66,7 @@ class EmulatorServer:
     """``start()``, then ``serve(stop)`` in the thread that owns the device, then ``close()``."""
 
     def __init__(self, cfg: EmulatorConfig, transport: str, link: str, socket_path: str | None = None,
-                 clock: str = LOCKSTEP):
+                 clock: str = LOCKSTEP, busy_poll: bool = False):
         if transport not in TRANSPORTS:
             raise CommandError(f"--transport must be one of {', '.join(TRANSPORTS)}, got {transport!r}")
         if clock not in CLOCKS:
@@ -73,6 +75,7 @@ class EmulatorServer:
         self.transport = transport
         self.link_path = link
         self.socket_path = socket_path
+        self.busy_poll = busy_poll  # poll the link without sleeping (a firmware never sleeps)
         self.device = EmulatedDevice(cfg, clock)
         self.lock = threading.Lock()
         self.counters = {"link_errors": 0, "tx_dropped": 0}
@@ -131,18 +134,24 @@ class EmulatorServer:
     def serve(self, stop: threading.Event) -> None:
         """Run until ``stop`` is set."""
         dev = self.device
+        voltage_id = MsgId.VOLTAGE_CMD
+        busy = self.busy_poll
         while not stop.is_set():
             now = time.monotonic()
             wait = dev.next_deadline(now) - now if dev.clock != LOCKSTEP else TIMER_PERIOD
-            frame = self._recv(max(0.0, min(wait, TIMER_PERIOD)))
+            frame = self._recv(0.0 if busy else max(0.0, min(wait, TIMER_PERIOD)))
+            frames = []
+            while frame is not None:
+                frames.append(frame)
+                if len(frames) >= MAX_FRAMES_PER_PASS:  # let the timers run; the rest waits in the link
+                    break
+                frame = self._recv(0.0)
             with self.lock:
-                n = 0
-                while frame is not None:
-                    self._send(dev.receive(frame, time.monotonic()))
-                    n += 1
-                    if n >= MAX_FRAMES_PER_PASS:  # let the timers run; the rest waits in the link
-                        break
-                    frame = self._recv(0.0)
+                behind = sum(1 for f in frames if f.can_id == voltage_id)  # for the real-time pacing
+                for f in frames:
+                    if f.can_id == voltage_id:
+                        behind -= 1
+                    self._send(dev.receive(f, time.monotonic(), behind))
                 self._send(dev.update(time.monotonic()))
 
     def _recv(self, timeout: float):

@@ -14,6 +14,7 @@ from .errors import LinkOpenError
 from .framed_stream import FramedStreamLink
 
 _POLL = 0.0002  # s, for URL handlers without a file descriptor (loop://)
+_READ_CHUNK = 4096  # bytes per read(2): ~100 frames
 
 
 class SerialLink(FramedStreamLink):
@@ -56,14 +57,10 @@ class SerialLink(FramedStreamLink):
                 pass
 
     def _read_bytes(self, timeout: float | None) -> bytes:
+        if self._fd is not None:
+            return self._read_fd(timeout)
         port = self._port
         try:
-            n = port.in_waiting
-            if n:
-                return port.read(n)
-            if self._fd is not None:
-                ready, _, _ = select.select([self._fd], [], [], timeout)
-                return port.read(max(1, port.in_waiting)) if ready else b""
             deadline = None if timeout is None else time.monotonic() + timeout
             while True:
                 n = port.in_waiting
@@ -74,6 +71,28 @@ class SerialLink(FramedStreamLink):
                 time.sleep(_POLL)
         except (serial.SerialException, OSError) as err:
             raise self._bus_error("rx_error", f"read failed: {err}") from err
+
+    def _read_fd(self, timeout: float | None) -> bytes:
+        # Straight from the descriptor: one read(2) when bytes are waiting, read(2) + select(2)
+        # when not (pyserial's read costs an ioctl and a select before each read). pyserial sets
+        # VMIN = VTIME = 0, so an empty read(2) means "nothing yet" or "hung up"; like pyserial,
+        # a descriptor that select(2) calls readable and that reads empty has gone away.
+        fd = self._fd
+        try:
+            data = os.read(fd, _READ_CHUNK)
+            if data:
+                return data
+            if not select.select([fd], [], [], timeout)[0]:
+                return b""
+            data = os.read(fd, _READ_CHUNK)
+        except BlockingIOError:
+            return b""
+        except OSError as err:
+            raise self._bus_error("rx_error", f"read failed: {err}") from err
+        if not data:
+            raise self._bus_error("rx_error", "read failed: the device reports data but none came "
+                                              "(disconnected?)")
+        return data
 
     def _write_bytes(self, data: bytes) -> None:
         if self._fd is not None:
