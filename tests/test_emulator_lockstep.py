@@ -209,15 +209,21 @@ def test_virtual_bus_gives_the_same_run(scenarios):
     assert out["memory"][1] == out["virtual"][1]
 
 
-def test_realtime_clock_advances_with_the_wall_clock(scenarios):
-    """Driven by a fake clock: one period per period elapsed; a late controller's voltage stays
-    applied; with no command for the watchdog timeout, 0 V and WATCHDOG."""
+def _realtime_enabled(scenarios, t, u):
+    """A real-time device at wall time ``t``: version checked, ENABLED, voltage ``u`` commanded."""
     dev = EmulatedDevice(scenarios["nominal"], REALTIME)
-    t = 100.0
     dev.update(t)
     dev.receive(encode(VersionRequest()), t)
     dev.receive(encode(DeviceCommand(CommandCode.ENABLE)), t)
-    dev.receive(encode(VoltageCommand(0, (0.0, 6.0, 0.0, 0.0))), t)
+    dev.receive(encode(VoltageCommand(0, u)), t)
+    return dev
+
+
+def test_realtime_clock_advances_with_the_wall_clock(scenarios):
+    """Driven by a fake clock: one period per period elapsed; a late controller's voltage stays
+    applied; with no command for the watchdog timeout, 0 V and WATCHDOG."""
+    t = 100.0
+    dev = _realtime_enabled(scenarios, t, (0.0, 6.0, 0.0, 0.0))
     assert dev.cycle == 0
     dev.update(t + 0.0105)  # 10.5 ms later
     assert dev.cycle == 10
@@ -240,12 +246,8 @@ def test_realtime_paces_commands_found_queued_after_a_stall(scenarios):
     """A descheduled emulator finds 5 periods due and 5 VOLTAGE_CMDs queued (the controller kept
     its 1 kHz): each command is answered one plant period after the one before, as the firmware
     on its microcontroller would have, not all with one sample 5 periods newer."""
-    dev = EmulatedDevice(scenarios["nominal"], REALTIME)
     t = 100.0
-    dev.update(t)
-    dev.receive(encode(VersionRequest()), t)
-    dev.receive(encode(DeviceCommand(CommandCode.ENABLE)), t)
-    dev.receive(encode(VoltageCommand(0, (0.0, 8.0, 0.0, 0.0))), t)
+    dev = _realtime_enabled(scenarios, t, (0.0, 8.0, 0.0, 0.0))
     dev.update(t + 0.0201)  # moving: 20 periods at 8 V on the shoulder
     assert dev.cycle == 20
     now = t + 0.0251  # 5 periods due, nothing run
@@ -265,10 +267,8 @@ def test_realtime_paces_commands_found_queued_after_a_stall(scenarios):
 def test_realtime_runs_every_period_due_before_a_lone_late_command(scenarios):
     """One command after the same stall: the firmware would have run all 5 periods by the time it
     arrived, so its reply carries the newest sample."""
-    dev = EmulatedDevice(scenarios["nominal"], REALTIME)
     t = 100.0
-    dev.update(t)
-    dev.receive(encode(DeviceCommand(CommandCode.ENABLE)), t)
+    dev = _realtime_enabled(scenarios, t, (0.0, 0.0, 0.0, 0.0))
     dev.update(t + 0.0201)
     out = dev.receive(encode(VoltageCommand(1, (0.0, 0.0, 0.0, 0.0))), t + 0.0251)
     assert dev.cycle == 25 and [s for s, _ in _encoder_seqs(out)] == [1]
