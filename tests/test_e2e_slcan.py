@@ -1,12 +1,11 @@
 """End to end over CAN: the emulator acts as an slcan USB-CAN adapter on a pty and the daemon uses
 python-can's own ``slcan`` interface (``--transport can --can-interface slcan``).
 
-python-can's slcan backend reads one byte per system call and drains the tty after every write
-(tcdrain waits for the emulator to read), which on a pty costs 0.4 ms per cycle here, up to
-several ms at the 99th percentile, and many cycles are missed. With that latency the robust
-law's stiff boundary layer (27) chatters, so this run follows the circle with plain state
-feedback (the robust law is shown over the serial link). Checks: start converges onto the
-circle, estop gives 0 V at the plant, SIGTERM is a controlled stop and exit 0.
+python-can's slcan backend reads one byte per system call, so a cycle costs ~0.2 ms more than
+over the serial link. (This run used plain state feedback while CanLink still ended each drain at
+the adapter's 'z' acknowledgement lines, which left the loop acting on samples 12-56 cycles old; see
+test_transport_errors.) Checks: start with the robust law converges onto the circle, estop gives
+0 V at the plant, SIGTERM is a controlled stop and exit 0.
 """
 
 from __future__ import annotations
@@ -46,7 +45,7 @@ def test_over_slcan_start_converges_onto_the_circle(rig):
     s = status(sock)
     assert s["daemon"]["transport"].startswith("CAN slcan:")
     assert s["firmware"]["version"].startswith("1.0")
-    r = cli("--socket", sock, "start", "--path", "paper-fig3", "--controller", "state-feedback")
+    r = cli("--socket", sock, "start", "--path", "paper-fig3", "--controller", "robust")
     assert r.returncode == 0, r.stderr
     wait_for(lambda: status(sock)["path_check_armed"], 30.0, "convergence onto the circle", rig["daemon"])
     time.sleep(1.0)
@@ -57,7 +56,7 @@ def test_over_slcan_start_converges_onto_the_circle(rig):
     s = status(sock)
     assert s["mode"] == "PATH" and not s["faults"], s["faults"]
     assert max(errs) < 5e-3, errs
-    assert s["controller"] == "state_feedback"
+    assert s["controller"] == "robust"
 
 
 def test_over_slcan_estop_gives_zero_volts(rig):

@@ -83,6 +83,22 @@ def test_serial_loop_url_works():
 
 
 # --- slcan ------------------------------------------------------------------------------------
+def test_slcan_poll_does_not_stop_at_an_acknowledgement_line():
+    """A poll (timeout 0) that meets the adapter's 'z' transmit acknowledgements must go on to the
+    frames waiting behind them: python-can returns None for such a line as for no data, and a
+    control loop that drains until None once fell 50 cycles behind over slcan that way."""
+    host, adapter = open_link_pair("slcan")
+    with host, adapter:
+        for n in range(1, 6):
+            adapter.inject_raw(b"z\r")
+            adapter.send(_hb(n))
+        assert host.recv(1.0) == _hb(1)  # all of it has arrived
+        got = []
+        while (frame := host.recv(0.0)) is not None:
+            got.append(frame)
+        assert got == [_hb(n) for n in range(2, 6)]
+
+
 def test_slcan_line_noise_is_dropped_counted_and_recovered_from():
     host, adapter = open_link_pair("slcan")
     with host, adapter:

@@ -11,6 +11,7 @@ is dropped and counted as ``rx_malformed``.
 from __future__ import annotations
 
 import errno
+import select
 import time
 
 import can
@@ -23,6 +24,9 @@ from .can_errors import classify_error_frame
 from .errors import LinkClosedError, LinkOpenError
 
 
+_SLCAN_LINES_PER_POLL = 64  # non-frame lines read in one poll before giving the loop back
+
+
 class CanLink(Link):
     """``can.Bus(interface=interface, channel=channel, bitrate=bitrate, **bus_kwargs)``.
 
@@ -33,6 +37,11 @@ class CanLink(Link):
     2-core machine, hence the 0.2 s default.
     Interface-specific options go in ``bus_kwargs`` (for slcan e.g. ``sleep_after_open=0``,
     ``tty_baudrate``; for socketcan e.g. ``fd=False``).
+
+    slcan: python-can reads its serial port one byte at a time, each read waiting up to the
+    bus's ``timeout`` (default 1 ms) when no byte is there, so every poll that finds nothing,
+    the last of each cycle's drain, would cost the control loop up to 1 ms. The link opens it
+    with ``timeout=0`` (unless given) and waits for bytes with select(2) on the port itself.
     """
 
     def __init__(self, interface: str, channel: str, bitrate: int | None = None, *,
@@ -42,8 +51,11 @@ class CanLink(Link):
         self.channel = channel
         self.bitrate = bitrate
         self.send_timeout = send_timeout
+        if interface == "slcan":
+            bus_kwargs.setdefault("timeout", 0.0)
         self._bus_kwargs = bus_kwargs
         self._bus: can.BusABC | None = None
+        self._wait_fd: int | None = None  # slcan with timeout 0: select(2) on it to wait
 
     def _open_impl(self) -> None:
         kwargs = dict(self._bus_kwargs)
@@ -53,6 +65,12 @@ class CanLink(Link):
             self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
         except Exception as err:  # backends raise CanError, OSError, ValueError, ImportError...
             raise LinkOpenError(self.name, f"{type(err).__name__}: {err}") from err
+        self._wait_fd = None
+        if self.interface == "slcan" and kwargs.get("timeout") == 0.0:
+            try:
+                self._wait_fd = self._bus.fileno()
+            except Exception:  # a pyserial URL without a descriptor: python-can's own waiting
+                self._wait_fd = None
 
     def _close_impl(self) -> None:
         bus, self._bus = self._bus, None
@@ -96,9 +114,16 @@ class CanLink(Link):
     def _recv_impl(self, timeout: float | None) -> Frame | None:
         deadline = None if timeout is None else time.monotonic() + timeout
         remaining = timeout
+        fd = self._wait_fd
         while True:
             try:
-                msg = self._bus.recv(remaining)
+                if fd is not None:  # poll; wait for bytes only when that found no frame
+                    msg = self._poll_fd(fd)
+                    if msg is None and remaining != 0.0:
+                        select.select([fd], [], [], remaining)
+                        msg = self._poll_fd(fd)
+                else:
+                    msg = self._bus.recv(remaining)
             except (can.CanError, OSError) as err:
                 raise self._bus_error("rx_error", f"receive failed: {err}") from err
             except (ValueError, IndexError):
@@ -107,7 +132,11 @@ class CanLink(Link):
                 self._count("rx_malformed")
             else:
                 if msg is None:
-                    return None
+                    if fd is None or remaining == 0.0 or (deadline is not None
+                                                           and time.monotonic() >= deadline):
+                        return None
+                    remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+                    continue  # a partial line arrived: wait for the rest
                 frame = self._accept(msg)
                 if frame is not None:
                     return frame
@@ -115,6 +144,17 @@ class CanLink(Link):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0.0:
                     return None
+
+    def _poll_fd(self, fd: int):
+        """A message if one is complete, without waiting. python-can's slcan returns None for a
+        line that is not a frame (the adapter's 'z' transmit acknowledgement) as it does for no
+        data, so poll again while bytes are still waiting on the port."""
+        bus = self._bus
+        for _ in range(_SLCAN_LINES_PER_POLL):
+            msg = bus.recv(0.0)
+            if msg is not None or not select.select([fd], [], [], 0.0)[0]:
+                return msg
+        return None
 
     def _accept(self, msg: can.Message) -> Frame | None:
         """The frame in ``msg``, or None (counted) if it is not ours; raises for bus events."""
