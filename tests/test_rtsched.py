@@ -15,7 +15,8 @@ from cpmctl.runtime import rtsched
 class FakeKernel:
     """Stands in for the kernel calls; records them and refuses the ones named in ``refuse``."""
 
-    def __init__(self, refuse=(), allowed=(0, 1), rtprio=0, memlock=65536):
+    def __init__(self, refuse=(), allowed=(0, 1), rtprio=0, memlock=65536, throttle=None):
+        self.throttle = throttle
         self.refuse = set(refuse)
         self.allowed = set(allowed)
         self.calls = []
@@ -41,6 +42,9 @@ class FakeKernel:
     def rlimit(self, which):
         return self.limits[which]
 
+    def rt_throttle(self):
+        return self.throttle
+
 
 def test_nothing_requested_does_nothing():
     k = FakeKernel()
@@ -64,6 +68,25 @@ def test_refusals_become_clear_warnings_naming_the_unit_limits(caplog):
     assert "SCHED_FIFO priority 80 not permitted" in fifo and "LimitRTPRIO=80" in fifo and "RLIMIT_RTPRIO is 0" in fifo
     assert "mlockall not permitted" in mlock and "LimitMEMLOCK=infinity" in mlock and str(8 << 20) in mlock
     assert [r.getMessage() for r in caplog.records] == [f"real-time: {w}" for w in rep.warnings]
+
+
+@pytest.mark.parametrize(("busy", "throttle", "warned"), [
+    (0.95, (950_000, 1_000_000), True),  # the shipped busy-wait under Linux's default RT throttle
+    (0.20, (950_000, 1_000_000), False),  # a 200 us spin leaves the kernel's share alone
+    (0.95, None, False),  # kernel.sched_rt_runtime_us = -1: no throttle
+])
+def test_a_busy_waiting_fifo_loop_under_the_rt_throttle_is_warned_about(busy, throttle, warned):
+    """Measured here: SCHED_FIFO with spin_us 950 under the default throttle stopped the loop for
+    ~50 ms each second (exec max 60 ms, LOOP_OVERRUN); the warning says so and what to change."""
+    k = FakeKernel(throttle=throttle)
+    rep = rtsched.apply(sched_fifo=True, priority=80, busy_fraction=busy, _sys=k)
+    assert rep.applied == ["SCHED_FIFO priority 80"]
+    if warned:
+        (w,) = rep.warnings
+        assert "busy-waits 95% of each period" in w and "950000 of every 1000000 us" in w
+        assert "about 50 ms each 1 s" in w and "loop.spin_us" in w and "sched_rt_runtime_us = -1" in w
+    else:
+        assert rep.warnings == []
 
 
 def test_affinity_to_a_cpu_we_may_not_use_is_a_warning():

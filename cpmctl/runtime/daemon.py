@@ -120,7 +120,9 @@ class Daemon:
         self._open_telemetry(rt)
         r = rt.loop.realtime  # 5
         if r.sched_fifo or r.cpus or r.mlockall:
-            self.rt_report = rtsched.apply(r.sched_fifo, r.priority, r.cpus, r.mlockall, source=self.config_path)
+            self.rt_report = rtsched.apply(r.sched_fifo, r.priority, r.cpus, r.mlockall,
+                                           busy_fraction=rt.loop.spin_us * 1e-6 / rt.loop.period,
+                                           source=self.config_path)
 
     def _open_recorder(self, rt: RuntimeSections) -> None:
         if not rt.recorder.enabled:

@@ -32,6 +32,7 @@ from cpmctl.errors import ConfigError
 log = logging.getLogger("cpmctl.rtsched")
 
 FIFO_PRIORITY_MIN, FIFO_PRIORITY_MAX = 1, 99
+THROTTLE_MARGIN = 0.10  # the loop's own work comes on top of its busy-wait share
 
 # mlockall flags from <sys/mman.h>: 1, 2 on x86, arm, riscv; other values on powerpc, sparc, alpha.
 _MCL = {"ppc": (0x2000, 0x4000), "sparc": (0x2000, 0x4000), "alpha": (0x2000, 0x4000)}
@@ -81,6 +82,15 @@ class _Syscalls:
     def rlimit(self, which: int) -> tuple[int, int]:
         return resource.getrlimit(which)
 
+    def rt_throttle(self) -> tuple[int, int] | None:
+        """(sched_rt_runtime_us, sched_rt_period_us), or None if unthrottled (-1) or unknown."""
+        try:
+            with open("/proc/sys/kernel/sched_rt_runtime_us") as a, open("/proc/sys/kernel/sched_rt_period_us") as b:
+                runtime, period = int(a.read()), int(b.read())
+        except (OSError, ValueError):
+            return None
+        return None if runtime < 0 or period <= 0 else (runtime, period)
+
 
 def parse_cpus(cpus: str | Iterable[int] | None, *, source: str = "realtime", key: str = "cpus") -> set[int]:
     """'' / None / [] -> empty (leave affinity alone); '1', '2,3', '0-3', or ints -> a set of CPUs."""
@@ -113,13 +123,17 @@ def apply(
     cpus: str | Iterable[int] | None = None,
     mlockall: bool = False,
     *,
+    busy_fraction: float = 0.0,
     source: str = "realtime",
     _sys: _Syscalls | None = None,
 ) -> RealtimeReport:
     """Apply the requested real-time settings to the calling thread (and mlockall to the process).
 
     Arguments mirror config ``loop.realtime``: ``sched_fifo`` with ``priority`` (1..99), ``cpus``
-    (see :func:`parse_cpus`; empty = unchanged), ``mlockall``. Invalid arguments raise
+    (see :func:`parse_cpus`; empty = unchanged), ``mlockall``. ``busy_fraction``: the share of
+    each period the loop busy-waits (loop.spin_us / period); a SCHED_FIFO thread that spins
+    close to the kernel's real-time share (sched_rt_runtime_us / sched_rt_period_us) is stopped
+    by the kernel for the rest of each period of that throttle, which is warned about. Invalid arguments raise
     :class:`~cpmctl.errors.ConfigError` naming ``source`` and the key; refusals by the kernel
     become warnings in the returned report (also logged). Nothing requested -> nothing done.
     """
@@ -155,6 +169,16 @@ def apply(
         try:
             sysc.set_fifo(priority)
             report.applied.append(f"SCHED_FIFO priority {priority}")
+            throttle = sysc.rt_throttle()
+            if throttle is not None and busy_fraction >= throttle[0] / throttle[1] - THROTTLE_MARGIN:
+                runtime, period = throttle
+                report.warnings.append(
+                    f"SCHED_FIFO with a loop that busy-waits {busy_fraction:.0%} of each period: the kernel "
+                    f"lets real-time threads run {runtime} of every {period} us "
+                    f"(kernel.sched_rt_runtime_us), so it will stop the loop for about "
+                    f"{(period - runtime) / 1e3:g} ms each {period / 1e6:g} s; lower loop.spin_us (e.g. 200) "
+                    "or set kernel.sched_rt_runtime_us = -1 with the loop on an isolated CPU"
+                )
         except OSError as err:
             hint = ""
             if err.errno == errno.EPERM:
