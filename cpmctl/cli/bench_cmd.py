@@ -149,7 +149,11 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
 
 def _print_table(result: dict) -> None:
     for key, value in result.items():
-        if isinstance(value, dict):
+        if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            print(f"{key}:")
+            for n, item in enumerate(value, 1):
+                print(f"  {n}: " + ", ".join(f"{k} {v}" for k, v in item.items()))
+        elif isinstance(value, dict):
             print(f"{key}:")
             for k, v in value.items():
                 print(f"  {k:28s} {v}")
