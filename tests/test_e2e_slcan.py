@@ -2,7 +2,7 @@
 python-can's own ``slcan`` interface (``--transport can --can-interface slcan``).
 
 python-can's slcan backend reads one byte per system call, so a cycle costs ~0.2 ms more than
-over the serial link. (This run used plain state feedback while CanLink still ended each drain at
+over the serial link. (This test used to run plain state feedback, while CanLink still ended each drain at
 the adapter's 'z' acknowledgement lines, which left the loop acting on samples 12-56 cycles old; see
 test_transport_errors.) Checks: start with the robust law converges onto the circle, estop gives
 0 V at the plant, SIGTERM is a controlled stop and exit 0.

@@ -261,7 +261,22 @@ def test_realtime_paces_commands_found_queued_after_a_stall(scenarios):
     steps = np.diff([d for _, d in replies])  # the shoulder actuator's reading, period by period
     assert np.all(steps != 0.0) and np.ptp(steps) < 0.5 * np.abs(steps).mean()  # even steps, no jump
     assert dev.counters["paced_commands"] == 4
-    assert dev.update(now) is not None and dev.cycle == 25  # nothing left to catch up
+    assert _encoder_seqs(dev.update(now)) == [] and dev.cycle == 25  # nothing left to catch up
+
+
+def test_realtime_pacing_after_a_stall_longer_than_the_watchdog_does_not_trip_it(scenarios):
+    """The emulator alone was descheduled for 60 ms (watchdog 50 ms) while the controller kept
+    sending: 60 commands wait, each arrived on time. The periods owed are checked at the times
+    they ended, so the watchdog must not trip, as it would not on the real firmware."""
+    t = 100.0
+    dev = _realtime_enabled(scenarios, t, (0.0, 0.0, 0.0, 0.0))
+    assert dev.firmware.watchdog_timeout == pytest.approx(0.05)
+    now = t + 0.0605
+    for k in range(60):
+        dev.receive(encode(VoltageCommand(1 + k, (0.0, 0.0, 0.0, 0.0))), now, queued_after=59 - k)
+    assert dev.cycle == 60 and dev.firmware.enabled and not dev.firmware.watchdog_tripped
+    dev.update(now + 0.0509)  # and then nothing more: it trips once 50 ms have passed on the wall
+    assert dev.firmware.watchdog_tripped and dev.firmware.trip_age > 0.05
 
 
 def test_realtime_runs_every_period_due_before_a_lone_late_command(scenarios):

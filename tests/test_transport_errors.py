@@ -6,6 +6,8 @@ error-passive, foreign frames and transmit failures on CAN; devices that are mis
 from __future__ import annotations
 
 import errno
+import os
+import socket
 
 import can
 import pytest
@@ -362,3 +364,21 @@ def test_error_frame_classification_follows_linux_can_error_h(error_class, data,
     from cpmctl.transport.can_errors import classify_error_frame
 
     assert classify_error_frame(error_class, data) == (kind, detail)
+
+
+def test_serial_socket_url_waits_instead_of_spinning(monkeypatch):
+    """pyserial's socket:// descriptor is a non-blocking socket (no data is EAGAIN): a receive
+    with a timeout must wait in select(2), not call read(2) in a loop until it expires."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    reads = []
+    real_read = os.read
+    try:
+        with SerialLink(f"socket://127.0.0.1:{srv.getsockname()[1]}") as link:
+            monkeypatch.setattr(os, "read", lambda fd, n: reads.append(fd) or real_read(fd, n))
+            assert link.recv(0.1) is None
+            monkeypatch.undo()
+    finally:
+        srv.close()
+    assert 1 <= len(reads) <= 4, len(reads)  # a spin made ~10^5 reads in 0.1 s

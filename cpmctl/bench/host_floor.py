@@ -5,7 +5,7 @@ Two measurements in the bench's own process, no I/O and no daemon:
 * the loop alone: :class:`~cpmctl.runtime.loop.FixedRateLoop` with an empty body, at the
   daemon's rate and ``spin_us``: its ``period_error_us_p99`` and missed cycles are the floor
   under the daemon's (whatever the cycle costs comes on top);
-* CPU availability: a tight loop reading the monotonic clock. A gap between two readings longer
+* CPU availability: a tight loop reading ``perf_counter_ns`` (monotonic). A gap between two readings longer
   than ``GAP_US`` is time this process did not run (the OS or, on a VM, the hypervisor took the
   CPU). Their rate and the longest one say how often, and for how long, a loop on this machine
   is stopped no matter how it waits. (The C equivalent sees the same on this project's VMs.)

@@ -56,7 +56,8 @@ class LoopConfig:
     rate_hz: float = param(unit="Hz", default=1000.0, rule=between(10.0, 10000.0))
     spin_us: float = param(
         unit="us", default=200.0, rule=between(0.0, 5000.0),
-        doc="sleep until this long before the deadline, then spin (busy-wait) to it",
+        doc="sleep until this long before the deadline, then spin (busy-wait) to it; the default "
+            "suits a PREEMPT_RT or shared machine, config/controller.yaml ships 950 (a busy-wait) for VMs",
     )
     max_consecutive_misses: int = param(
         default=20, rule=ge(1), doc="FAULT after this many consecutive missed cycles (overruns)"

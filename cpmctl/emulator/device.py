@@ -29,7 +29,7 @@ from cpmctl.emulator.plant import TruePlant
 from cpmctl.emulator.sensors import EncoderModel
 from firmware_protocol import DeviceState, Fault, Frame, MsgId, encode
 
-MAX_CATCH_UP = 100  # real-time: at most this many periods per update; beyond, the clock resyncs
+MAX_CATCH_UP = 100  # real-time: at most this many periods owed at once; beyond, the clock resyncs
 _ENABLED = DeviceState.ENABLED
 
 
@@ -127,9 +127,13 @@ class EmulatedDevice:
         return due
 
     def _advance(self, periods: int, now: float, out: list[Outgoing]) -> None:
+        """Run ``periods`` plant periods, each at the wall time it ended (never after ``now``): the
+        firmware checks its watchdog every period, so a period it owed from before a command
+        arrived must not be checked as if it ended after the stall."""
         for _ in range(periods):
-            self._begin_cycle(now, out)
-            self._step(now, out)
+            t = min(now, self._t0 + (self.cycle + 1) * self.period)
+            self._begin_cycle(t, out)
+            self._step(t, out)
             out.extend(self.faults.release(self.cycle))
 
     def _pace(self, now: float, queued_after: int, out: list[Outgoing]) -> None:

@@ -41,7 +41,8 @@ class CanLink(Link):
     slcan: python-can reads its serial port one byte at a time, each read waiting up to the
     bus's ``timeout`` (default 1 ms) when no byte is there, so every poll that finds nothing,
     the last of each cycle's drain, would cost the control loop up to 1 ms. The link opens it
-    with ``timeout=0`` (unless given) and waits for bytes with select(2) on the port itself.
+    with ``timeout=0`` (unless given, or the channel is a pyserial URL) and waits for bytes with
+    select(2) on the port itself.
     """
 
     def __init__(self, interface: str, channel: str, bitrate: int | None = None, *,
@@ -51,7 +52,7 @@ class CanLink(Link):
         self.channel = channel
         self.bitrate = bitrate
         self.send_timeout = send_timeout
-        if interface == "slcan":
+        if interface == "slcan" and "://" not in channel:  # a device path: it has a descriptor
             bus_kwargs.setdefault("timeout", 0.0)
         self._bus_kwargs = bus_kwargs
         self._bus: can.BusABC | None = None
@@ -69,8 +70,10 @@ class CanLink(Link):
         if self.interface == "slcan" and kwargs.get("timeout") == 0.0:
             try:
                 self._wait_fd = self._bus.fileno()
-            except Exception:  # a pyserial URL without a descriptor: python-can's own waiting
-                self._wait_fd = None
+            except Exception as err:  # no descriptor after all: python-can cannot wait with timeout 0
+                self._close_impl()
+                raise LinkOpenError(self.name, f"slcan channel {self.channel} has no file descriptor to "
+                                               f"wait on ({err}); give the bus a timeout option") from err
 
     def _close_impl(self) -> None:
         bus, self._bus = self._bus, None

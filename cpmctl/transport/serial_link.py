@@ -77,9 +77,13 @@ class SerialLink(FramedStreamLink):
         # when not (pyserial's read costs an ioctl and a select before each read). pyserial sets
         # VMIN = VTIME = 0, so an empty read(2) means "nothing yet" or "hung up"; like pyserial,
         # a descriptor that select(2) calls readable and that reads empty has gone away.
+        # (A socket:// URL's descriptor is a non-blocking socket: no data is EAGAIN there.)
         fd = self._fd
         try:
-            data = os.read(fd, _READ_CHUNK)
+            try:
+                data = os.read(fd, _READ_CHUNK)
+            except BlockingIOError:
+                data = b""
             if data:
                 return data
             if not select.select([fd], [], [], timeout)[0]:
