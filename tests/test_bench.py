@@ -44,6 +44,7 @@ def test_bench_json_quick_reports_every_key():
     runs = result["realtime_runs"]  # --quick: one run; the headline numbers are the runs' medians
     assert len(runs) == 1 and runs[0]["period_error_us_p99"] == result["period_error_us_p99"]
     assert runs[0]["mode_at_end"] in ("PATH", "FAULT") and isinstance(runs[0]["faults"], list)
+    assert runs[0]["start_refused"] is None or "in FAULT" in runs[0]["start_refused"]  # a loaded host
     prof = result["realtime_profile"]
     assert prof["spin_us_from"] == "config" and prof["emulator_busy_poll"] is True
     floor = result["host_floor"]

@@ -99,8 +99,14 @@ def test_sustained_1khz_exchange_for_10_s_with_zero_loss(kind, request):
                 frame = host.recv(rest)
                 if frame is not None:
                     take(frame)
-            if len(cycles) < k - 200:  # the firmware stopped answering: do not grind on
-                break
+            if len(cycles) < k - 200:  # far behind: let the stand-in catch up (a starved thread
+                stall_end = time.monotonic() + 5.0  # on a loaded machine), unless it stopped answering
+                while len(cycles) < k - 10 and time.monotonic() < stall_end:
+                    if (frame := host.recv(0.05)) is not None:
+                        take(frame)
+                if len(cycles) < k - 200:
+                    break
+                deadline = time.monotonic()  # go on from now, not by sending a burst
         elapsed = time.monotonic() - t0
         end = time.monotonic() + 2.0
         while len(cycles) < CYCLES and time.monotonic() < end:

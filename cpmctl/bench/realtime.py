@@ -128,9 +128,16 @@ def _one_run(seconds: float, ctl_path: str, emu_path: str, transport: str, fifo_
             _log(f"daemon in FAULT before the run ({', '.join(map(str, faults_before_start))}); reset, start")
             ipc.request(ctl_sock, {"cmd": "reset"})
             reply = ipc.request(ctl_sock, start)
+        start_refused = None
         if not reply.get("ok"):
-            raise BenchUnavailable(f"realtime: start refused: {reply.get('error')}")
-        _log(f"daemon READY, path following for {seconds:g} s")
+            if "in FAULT" not in str(reply.get("error")):
+                raise BenchUnavailable(f"realtime: start refused: {reply.get('error')}")
+            # It faulted again at once (a host this loaded stalls the idle loop): the loop still
+            # runs, in FAULT at 0 V, and its timing is still measured; the run says so.
+            start_refused = str(reply.get("error"))
+            _log(f"daemon still in FAULT after a reset; measuring the loop in FAULT: {start_refused}")
+        else:
+            _log(f"daemon READY, path following for {seconds:g} s")
         before = ipc.request(ctl_sock, {"cmd": "status"})
         time.sleep(seconds)
         st = ipc.request(ctl_sock, {"cmd": "status"})
@@ -152,6 +159,7 @@ def _one_run(seconds: float, ctl_path: str, emu_path: str, transport: str, fifo_
         "mode_at_end": st.get("mode"),
         "faults": _codes(st),
         "faults_before_start": faults_before_start,
+        "start_refused": start_refused,
         "realtime_applied": (st.get("daemon") or {}).get("realtime"),
     }
 
