@@ -23,7 +23,9 @@ from firmware_protocol import (
     DeviceState,
     EncoderA,
     EncoderB,
+    Heartbeat,
     Status,
+    StatusRequest,
     VersionAnswer,
     VersionRequest,
     VoltageCommand,
@@ -288,3 +290,21 @@ def test_realtime_runs_every_period_due_before_a_lone_late_command(scenarios):
     out = dev.receive(encode(VoltageCommand(1, (0.0, 0.0, 0.0, 0.0))), t + 0.0251)
     assert dev.cycle == 25 and [s for s, _ in _encoder_seqs(out)] == [1]
     assert dev.counters["paced_commands"] == 0
+
+
+def test_realtime_batch_counts_only_voltage_commands_as_queued(scenarios):
+    """The server hands over what it read in one pass: 3 VOLTAGE_CMDs mixed with a heartbeat and
+    a status request after a 3-period stall. One period runs before each command, none for the
+    other frames, and every command is answered."""
+    t = 100.0
+    dev = _realtime_enabled(scenarios, t, (0.0, 8.0, 0.0, 0.0))
+    dev.update(t + 0.0101)
+    assert dev.cycle == 10
+    frames = [encode(Heartbeat(1)), encode(VoltageCommand(1, (0.0, 8.0, 0.0, 0.0))), encode(StatusRequest()),
+              encode(VoltageCommand(2, (0.0, 8.0, 0.0, 0.0))), encode(VoltageCommand(3, (0.0, 8.0, 0.0, 0.0)))]
+    out = dev.receive_batch(frames, t + 0.0131)
+    assert dev.cycle == 13 and [s for s, _ in _encoder_seqs(out)] == [1, 2, 3]
+    steps = np.diff([d for _, d in _encoder_seqs(out)])
+    assert np.all(steps != 0.0)  # one period apart, not one sample for all three
+    assert dev.counters["paced_commands"] == 2
+

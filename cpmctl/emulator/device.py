@@ -106,6 +106,17 @@ class EmulatedDevice:
         self._cut_if_disabled()
         return out
 
+    def receive_batch(self, frames: list[Frame], now: float) -> list[Outgoing]:
+        """Frames read together from the host, in order; in real time each VOLTAGE_CMD learns how
+        many more wait behind it (the pacing of :meth:`_pace`)."""
+        out: list[Outgoing] = []
+        behind = sum(1 for f in frames if f.can_id == MsgId.VOLTAGE_CMD)
+        for f in frames:
+            if f.can_id == MsgId.VOLTAGE_CMD:
+                behind -= 1
+            out.extend(self.receive(f, now, behind))
+        return out
+
     def update(self, now: float) -> list[Outgoing]:
         """Timers: the watchdog and periodic STATUS; in real time also the plant's periods."""
         out: list[Outgoing] = []

@@ -31,7 +31,6 @@ from cpmctl.emulator.outlets import ErrorFrameCanLink, make_outlet
 from cpmctl.errors import CommandError, ConfigError, TransportError
 from cpmctl.ipc import JsonLineServer
 from cpmctl.transport import PtyLink, SlcanPtyAdapter
-from firmware_protocol import MsgId
 
 TIMER_PERIOD = 0.001  # s: lock-step timer checks (watchdog on the wall clock, periodic STATUS)
 MAX_FRAMES_PER_PASS = 256
@@ -134,7 +133,6 @@ class EmulatorServer:
     def serve(self, stop: threading.Event) -> None:
         """Run until ``stop`` is set."""
         dev = self.device
-        voltage_id = MsgId.VOLTAGE_CMD
         busy = self.busy_poll
         while not stop.is_set():
             now = time.monotonic()
@@ -147,11 +145,8 @@ class EmulatorServer:
                     break
                 frame = self._recv(0.0)
             with self.lock:
-                behind = sum(1 for f in frames if f.can_id == voltage_id)  # for the real-time pacing
-                for f in frames:
-                    if f.can_id == voltage_id:
-                        behind -= 1
-                    self._send(dev.receive(f, time.monotonic(), behind))
+                if frames:
+                    self._send(dev.receive_batch(frames, time.monotonic()))
                 self._send(dev.update(time.monotonic()))
 
     def _recv(self, timeout: float):
