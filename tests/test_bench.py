@@ -46,7 +46,7 @@ def test_bench_json_quick_reports_every_key():
     assert runs[0]["mode_at_end"] in ("PATH", "FAULT") and isinstance(runs[0]["faults"], list)
     assert runs[0]["start_refused"] is None or "in FAULT" in runs[0]["start_refused"]  # a loaded host
     prof = result["realtime_profile"]
-    assert prof["spin_us_from"] == "config" and prof["emulator_busy_poll"] is True
+    assert prof["spin_us_from"] == "config" and prof["emulator_busy_poll"] is False
     floor = result["host_floor"]
     assert floor["floor_spin_us"] == prof["spin_us"] and floor["floor_missed_cycles"] >= 0
     assert floor["host_gap_max_us"] >= 0 and 0 <= floor["host_time_lost_fraction"] <= 1

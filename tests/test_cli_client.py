@@ -139,3 +139,15 @@ def test_jog_for_renews_the_lease_then_holds(live, capsys):
         else:
             break
     assert transitions[-1]["time"] - first["time"] > 0.5  # the 0.6 s jog, kept alive by renewals
+
+
+def test_a_reader_that_goes_away_ends_the_cli_quietly(repo):
+    """``cpmctl ... | head``: the CLI's stdout closes under it; no traceback, no error line."""
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "cpmctl", "config", "check", str(repo / "config" / "controller.yaml")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()  # before it writes
+    err = p.stderr.read().decode()
+    assert p.wait(60) == 1 and err == "", err

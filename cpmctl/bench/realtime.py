@@ -11,9 +11,10 @@ The profile of the run is reported under ``realtime_profile``:
 
 * the daemon runs the given controller.yaml (default the repository's), with ``loop.spin_us``
   replaced when ``spin_us`` is given, and SCHED_FIFO + mlockall when ``fifo_priority`` is;
-* the emulator busy-polls its link by default (``cpmctl emulator --busy-poll``): it stands in
-  for firmware on a microcontroller, which never sleeps; a sleeping emulator process on a VM
-  wakes hundreds of microseconds late and its lateness is not the controller's.
+* the emulator sleeps between frames unless ``emulator_busy_poll`` (``cpmctl emulator
+  --busy-poll``). Measured on a 2-core VM, the busy-polling emulator was no better for the
+  daemon (median p99 1 us either way) and worse at its tail: with two busy processes on two
+  cores, any third (a CLI call, the kernel's pty work) stalls one of them for milliseconds.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def run_realtime(
     transport: str = "serial",
     fifo_priority: int | None = None,
     spin_us: float | None = None,
-    emulator_busy_poll: bool = True,
+    emulator_busy_poll: bool = False,
     floor_seconds: float = 2.0,
     ready_timeout: float = 180.0,
 ) -> dict:

@@ -7,7 +7,9 @@ line on stderr (``cpmctl: error: ...``), never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 
 from cpmctl.errors import CommandError, ConfigError, CpmError
@@ -64,6 +66,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         return int(args.run(args) or 0)
+    except BrokenPipeError:
+        # the reader went away (``cpmctl status | head``): stop quietly, like other Unix tools,
+        # and keep Python from complaining again when it flushes stdout at exit
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAILED
     except ConfigError as err:
         print(f"cpmctl: config error: {err}", file=sys.stderr)
         return EXIT_USAGE

@@ -56,8 +56,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="real-time runs, reported as medians (default 3, --quick 1)")
     p.add_argument("--spin-us", type=float, default=None, metavar="US",
                    help="real-time run with this loop.spin_us instead of the config's")
-    p.add_argument("--emulator-sleeps", action="store_true",
-                   help="real-time run with the emulator sleeping between frames (default: it busy-polls, as firmware)")
+    p.add_argument("--emulator-busy-poll", action="store_true",
+                   help="real-time run with the emulator busy-polling (cpmctl emulator --busy-poll); default: it sleeps")
     p.set_defaults(run=run)
 
 
@@ -143,7 +143,7 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
 
     return run_realtime(seconds=seconds, runs=args.runs, controller_config=args.config,
                         emulator_config=args.emulator_config, transport=args.transport, fifo_priority=args.fifo,
-                        spin_us=args.spin_us, emulator_busy_poll=not args.emulator_sleeps,
+                        spin_us=args.spin_us, emulator_busy_poll=args.emulator_busy_poll,
                         floor_seconds=0.5 if args.quick else 2.0)
 
 

@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clock", choices=CLOCKS, default=REALTIME,
                    help="realtime: the plant runs on the wall clock; lockstep: one period per voltage command")
     p.add_argument("--busy-poll", action="store_true",
-                   help="poll the link without sleeping (burns a core; steadier timing on a VM)")
+                   help="poll the link without sleeping, as firmware does (takes a whole core)")
     p.set_defaults(run=run)
 
 
