@@ -134,15 +134,13 @@ class CanLink(Link):
                 # line): line noise, not a bus event. Counted and dropped, like serial noise.
                 self._count("rx_malformed")
             else:
-                if msg is None:
-                    if fd is None or remaining == 0.0 or (deadline is not None
-                                                           and time.monotonic() >= deadline):
-                        return None
-                    remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
-                    continue  # a partial line arrived: wait for the rest
-                frame = self._accept(msg)
-                if frame is not None:
-                    return frame
+                if msg is not None:
+                    frame = self._accept(msg)
+                    if frame is not None:
+                        return frame
+                elif fd is None or remaining == 0.0:
+                    return None  # python-can waited the whole time itself, or this was a poll
+                # else slcan: part of a line has come; wait for the rest until the deadline
             if deadline is not None:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0.0:
