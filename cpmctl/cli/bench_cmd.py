@@ -57,7 +57,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spin-us", type=float, default=None, metavar="US",
                    help="real-time run with this loop.spin_us instead of the config's")
     p.add_argument("--emulator-busy-poll", action="store_true",
-                   help="real-time run with the emulator busy-polling (cpmctl emulator --busy-poll); default: it sleeps")
+                   help="real-time run with the emulator busy-polling (cpmctl emulator --busy-poll); "
+                        "default: it sleeps")
     p.set_defaults(run=run)
 
 

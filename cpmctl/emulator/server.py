@@ -12,8 +12,9 @@ removed on exit. An existing PATH is replaced only if it is a stale symlink (its
 One loop thread owns the device: it waits for frames until the next plant period (real time)
 or timer check (lock-step), or with ``busy_poll`` polls without sleeping (a microcontroller
 never sleeps; on a VM a sleeping process wakes hundreds of microseconds late), feeds them to
-:class:`~cpmctl.emulator.device.EmulatedDevice`, and sends what comes out. The status socket (its own thread, :mod:`cpmctl.ipc`) reads a status
-snapshot and schedules faults under the same lock; it never feeds the watchdog.
+:class:`~cpmctl.emulator.device.EmulatedDevice`, and sends what comes out. The status socket
+(its own thread, :mod:`cpmctl.ipc`) reads a status snapshot and schedules faults under the same
+lock; it never feeds the watchdog.
 """
 
 from __future__ import annotations

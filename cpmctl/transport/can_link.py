@@ -23,7 +23,6 @@ from .base import Link
 from .can_errors import classify_error_frame
 from .errors import LinkClosedError, LinkOpenError
 
-
 _SLCAN_LINES_PER_POLL = 64  # non-frame lines read in one poll before giving the loop back
 
 
