@@ -1,6 +1,9 @@
-"""Frames over a byte stream (UART, pty): COBS + CRC framing from ``firmware_protocol.framing``.
+"""Frames over a byte stream (UART, pty).
 
-Subclasses provide the bytes: ``_read_bytes(timeout) -> bytes`` and ``_write_bytes(data)``.
+:class:`ByteStreamLink` is the receive loop any byte stream needs (wait for bytes, decode,
+queue the frames); the slcan adapter's ASCII lines use it too. :class:`FramedStreamLink` adds
+COBS + CRC framing from ``firmware_protocol.framing``; its subclasses provide the bytes:
+``_read_bytes(timeout) -> bytes`` and ``_write_bytes(data)``.
 Damaged input is dropped, counted by kind (``cobs_error``, ``crc_error``, ``short_frame``,
 ``bad_header``, ``oversize``, ``bytes_dropped``) and reception goes on with the next frame;
 the counters are part of :attr:`Link.counters`.
@@ -17,13 +20,46 @@ from firmware_protocol import Frame, StreamDecoder, encode_serial_frame
 from .base import Link
 
 
-class FramedStreamLink(Link):
-    """A :class:`Link` that carries frames in a byte stream."""
+class ByteStreamLink(Link):
+    """A :class:`Link` that receives frames out of a byte stream: the wait-read-decode loop.
+
+    Subclasses provide ``_read_bytes(timeout) -> bytes`` and ``_frames_from(data) -> list`` (the
+    frames the bytes completed; a decoder keeps partial input between calls)."""
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self._ready: deque[Frame] = deque()
+
+    def _recv_impl(self, timeout: float | None) -> Frame | None:
+        if self._ready:
+            return self._ready.popleft()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            data = self._read_bytes(remaining)
+            if data:
+                frames = self._frames_from(data)
+                if frames:
+                    self._ready.extend(frames)
+                    return self._ready.popleft()
+                continue
+            if remaining is not None and remaining <= 0.0:
+                return None
+
+    @abstractmethod
+    def _read_bytes(self, timeout: float | None) -> bytes:
+        """Bytes that arrived within ``timeout`` seconds (b"" if none)."""
+
+    @abstractmethod
+    def _frames_from(self, data: bytes) -> list[Frame]: ...
+
+
+class FramedStreamLink(ByteStreamLink):
+    """A :class:`Link` that carries COBS + CRC framed frames in a byte stream."""
 
     def __init__(self, name: str):
         super().__init__(name)
         self._decoder = StreamDecoder()
-        self._ready: deque[Frame] = deque()
 
     @property
     def counters(self) -> dict[str, int]:
@@ -40,25 +76,8 @@ class FramedStreamLink(Link):
     def _send_impl(self, frame: Frame) -> None:
         self._write_bytes(encode_serial_frame(frame))
 
-    def _recv_impl(self, timeout: float | None) -> Frame | None:
-        if self._ready:
-            return self._ready.popleft()
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
-            data = self._read_bytes(remaining)
-            if data:
-                frames = self._decoder.feed(data)
-                if frames:
-                    self._ready.extend(frames)
-                    return self._ready.popleft()
-                continue
-            if remaining is not None and remaining <= 0.0:
-                return None
-
-    @abstractmethod
-    def _read_bytes(self, timeout: float | None) -> bytes:
-        """Bytes that arrived within ``timeout`` seconds (b"" if none)."""
+    def _frames_from(self, data: bytes) -> list[Frame]:
+        return self._decoder.feed(data)
 
     @abstractmethod
     def _write_bytes(self, data: bytes) -> None: ...

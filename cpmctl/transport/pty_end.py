@@ -77,10 +77,17 @@ class PtyEnd:
 
 class PtyDeviceEnd:
     """Mixin for the links that ARE the device end of a pty (``self._pty``: a :class:`PtyEnd` or
-    None, ``self.write_timeout``): closing it, and raw byte injection for SIL fault tests."""
+    None, ``self.write_timeout``): reading it, closing it, and raw byte injection for SIL fault
+    tests."""
 
     _pty: PtyEnd | None
     write_timeout: float
+
+    def _read_bytes(self, timeout: float | None) -> bytes:
+        try:
+            return self._pty.read(timeout)  # type: ignore[union-attr]
+        except OSError as err:
+            raise self._bus_error("rx_error", f"read failed: {err}") from err  # type: ignore[attr-defined]
 
     def _close_impl(self) -> None:
         pty, self._pty = self._pty, None

@@ -30,12 +30,6 @@ class PtyLink(PtyDeviceEnd, FramedStreamLink):
         self.name = f"pty:{self.slave_path}"
         self._reset_stream()
 
-    def _read_bytes(self, timeout: float | None) -> bytes:
-        try:
-            return self._pty.read(timeout)
-        except OSError as err:
-            raise self._bus_error("rx_error", f"read failed: {err}") from err
-
     def _write_bytes(self, data: bytes) -> None:
         try:
             left = self._pty.write(data, self.write_timeout)

@@ -22,13 +22,10 @@ adapter drops bus traffic while closed.
 
 from __future__ import annotations
 
-import time
-from collections import deque
-
 from firmware_protocol import Frame
 
-from .base import Link
 from .errors import LinkOpenError
+from .framed_stream import ByteStreamLink
 from .pty_end import PtyDeviceEnd, PtyEnd
 
 OK = b"\r"
@@ -152,7 +149,7 @@ class SlcanAdapterCore:
         return BELL
 
 
-class SlcanPtyAdapter(PtyDeviceEnd, Link):
+class SlcanPtyAdapter(PtyDeviceEnd, ByteStreamLink):
     """An slcan adapter served on a new pty. ``recv()`` yields the frames the host transmits
     (and answers its commands on the way); ``send(frame)`` delivers a bus frame to the host.
     The owner must keep calling ``recv`` so that commands (such as V) get answered."""
@@ -165,7 +162,6 @@ class SlcanPtyAdapter(PtyDeviceEnd, Link):
         self._serial_number = serial_number
         self.core = SlcanAdapterCore(version, serial_number)
         self._pty: PtyEnd | None = None
-        self._ready: deque[Frame] = deque()
         self._torn = False
         self.slave_path: str | None = None
 
@@ -190,26 +186,11 @@ class SlcanPtyAdapter(PtyDeviceEnd, Link):
         if line:
             self._write(line)
 
-    def _recv_impl(self, timeout: float | None) -> Frame | None:
-        if self._ready:
-            return self._ready.popleft()
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
-            try:
-                data = self._pty.read(remaining)
-            except OSError as err:
-                raise self._bus_error("rx_error", f"read failed: {err}") from err
-            if data:
-                reply, frames = self.core.feed(data)
-                if reply:
-                    self._write(reply)
-                if frames:
-                    self._ready.extend(frames)
-                    return self._ready.popleft()
-                continue
-            if remaining is not None and remaining <= 0.0:
-                return None
+    def _frames_from(self, data: bytes) -> list[Frame]:
+        reply, frames = self.core.feed(data)  # the host's commands are answered on the way
+        if reply:
+            self._write(reply)
+        return frames
 
     def _write(self, data: bytes) -> None:
         if self._torn:
