@@ -22,18 +22,13 @@ from numba import njit
 
 from cpmctl.control.layout import (
     D_AUTHORITY,
-    D_DISTANCE,
-    D_ETA,
     D_MARGIN,
     D_QREF,
-    D_RHO_C,
     D_U_RAW,
     D_XI,
     D_XI_NORM,
-    DIAG_LEN,
     F_IK,
     F_NONFINITE,
-    F_PATH,
     F_SATURATED,
     F_SINGULAR,
     F_ZERO_OUTPUT,
@@ -53,7 +48,6 @@ from cpmctl.control.layout import (
     PS_REF_STARTED,
     W_ACT,
     W_DSIG,
-    W_INFO,
     W_LU,
     W_PHI,
     W_PIV,
@@ -65,11 +59,11 @@ from cpmctl.control.layout import (
     W_X,
 )
 from cpmctl.control.linalg import lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
-from cpmctl.control.tfl import all_finite_k, finish_k, m4, transversal_states_k, unwrap_arc_k, virtual_output_k
+from cpmctl.control.tfl import begin_step_k, finish_k, m4
 from cpmctl.model.actuators import actuator_maps_k
 from cpmctl.model.kinematics import inverse_kinematics_k, output_jacobian_k
 from cpmctl.paths.kernels import path_point_k
-from cpmctl.paths.layout import INFO_DISTANCE, INFO_PERIOD, INFO_REGULARITY, PATH_OK, PATH_UNKNOWN_KIND
+from cpmctl.paths.layout import PATH_OK
 
 
 @njit(cache=True)
@@ -80,30 +74,17 @@ def pid_track_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work, u
     state (PID_STATE_LEN,) of :mod:`cpmctl.control.layout`. dt = 0 evaluates without advancing
     the reference or the integrators. Allocates nothing.
     """
-    for i in range(DIAG_LEN):
-        diag_out[i] = 0.0
-    for i in range(4):
-        u_out[i] = 0.0
-    if not (all_finite_k(q, 4) and all_finite_k(qd, 4) and math.isfinite(dt)):
-        return finish_k(F_NONFINITE, u_out, diag_out)
-    flags = 0
     # measured xi / eta, for comparison with the path follower
-    status = virtual_output_k(q, qd, P, path_kind, path_params, work)
-    if status == PATH_UNKNOWN_KIND:
-        return finish_k(F_PATH, u_out, diag_out)
+    early, status = begin_step_k(q, qd, dt, P, path_kind, path_params, state, PS_ARC_STARTED, PS_ARC, PS_PI_PREV,
+                                 work, u_out, diag_out)
+    if early:
+        return finish_k(early, u_out, diag_out)
+    flags = 0
     xi = diag_out[D_XI : D_XI + 6]
-    speed = transversal_states_k(work, xi)
     n2 = 0.0
     for c in range(6):
         n2 += xi[c] * xi[c]
     diag_out[D_XI_NORM] = math.sqrt(n2)
-    info = work[W_INFO : W_INFO + 4]
-    if status == PATH_OK:
-        unwrap_arc_k(work[W_PHI], info[INFO_PERIOD], state, PS_ARC_STARTED, PS_ARC, PS_PI_PREV)
-    diag_out[D_ETA] = state[PS_ARC]
-    diag_out[D_ETA + 1] = speed
-    diag_out[D_DISTANCE] = info[INFO_DISTANCE]
-    diag_out[D_RHO_C] = info[INFO_REGULARITY]
     act = work[W_ACT : W_ACT + 9].reshape((3, 3))
     actuator_maps_k(q, P, act[0], act[1], act[2])
     auth = math.inf

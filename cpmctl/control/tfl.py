@@ -245,6 +245,32 @@ def finish_k(flags, u_out, diag):
 
 
 @njit(cache=True)
+def begin_step_k(q, qd, dt, P, path_kind, path_params, state, i_started, i_arc, i_prev, work, u_out, diag_out):
+    """The opening every step kernel shares: zero u and diag, refuse non-finite input, evaluate
+    the virtual output (xi (20) into diag D_XI, eta_2^2 = L_f pi into D_ETA + 1), unwrap the arc
+    eta_1 in state[i_arc] (i_started, i_prev: its bookkeeping), and report the distance and
+    regularity of the projection. Returns (flags to finish with at once, or 0; path status)."""
+    for i in range(DIAG_LEN):
+        diag_out[i] = 0.0
+    for i in range(4):
+        u_out[i] = 0.0
+    if not (all_finite_k(q, 4) and all_finite_k(qd, 4) and math.isfinite(dt)):
+        return F_NONFINITE, PATH_UNKNOWN_KIND
+    status = virtual_output_k(q, qd, P, path_kind, path_params, work)
+    if status == PATH_UNKNOWN_KIND:
+        return F_PATH, status
+    speed = transversal_states_k(work, diag_out[D_XI : D_XI + 6])  # eta_2^2 = L_f pi
+    info = work[W_INFO : W_INFO + 4]
+    if status == PATH_OK:
+        unwrap_arc_k(work[W_PHI], info[INFO_PERIOD], state, i_started, i_arc, i_prev)
+    diag_out[D_ETA] = state[i_arc]
+    diag_out[D_ETA + 1] = speed
+    diag_out[D_DISTANCE] = info[INFO_DISTANCE]
+    diag_out[D_RHO_C] = info[INFO_REGULARITY]
+    return 0, status
+
+
+@njit(cache=True)
 def path_follow_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work, u_out, diag_out):
     """One control cycle of the TFL path follower: (q, q', dt, state) -> (u [V], diag); returns flags.
 
@@ -253,25 +279,14 @@ def path_follow_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work,
     (TFL_GAINS_LEN,), state (TFL_STATE_LEN,), work (WORK_LEN,), u_out (4,), diag_out (DIAG_LEN,)
     as laid out in :mod:`cpmctl.control.layout`. Allocates nothing.
     """
-    for i in range(DIAG_LEN):
-        diag_out[i] = 0.0
-    for i in range(4):
-        u_out[i] = 0.0
-    if not (all_finite_k(q, 4) and all_finite_k(qd, 4) and math.isfinite(dt)):
-        return finish_k(F_NONFINITE, u_out, diag_out)
+    early, status = begin_step_k(q, qd, dt, P, path_kind, path_params, state, S_STARTED, S_ARC, S_PI_PREV,
+                                 work, u_out, diag_out)
+    if early:
+        return finish_k(early, u_out, diag_out)
     flags = 0
-    status = virtual_output_k(q, qd, P, path_kind, path_params, work)
-    if status == PATH_UNKNOWN_KIND:
-        return finish_k(F_PATH, u_out, diag_out)
     xi = diag_out[D_XI : D_XI + 6]
-    speed = transversal_states_k(work, xi)  # eta_2^2 = L_f pi
+    speed = diag_out[D_ETA + 1]  # eta_2^2
     info = work[W_INFO : W_INFO + 4]
-    if status == PATH_OK:
-        unwrap_arc_k(work[W_PHI], info[INFO_PERIOD], state, S_STARTED, S_ARC, S_PI_PREV)
-    diag_out[D_ETA] = state[S_ARC]
-    diag_out[D_ETA + 1] = speed
-    diag_out[D_DISTANCE] = info[INFO_DISTANCE]
-    diag_out[D_RHO_C] = info[INFO_REGULARITY]
     if status != PATH_OK or info[INFO_REGULARITY] < gains[G_CENTRE_TOL]:
         flags |= F_CENTRE
 
