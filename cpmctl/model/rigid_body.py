@@ -153,10 +153,8 @@ def coriolis_vector(q, qd, P) -> np.ndarray:
     """C(q, q') q' (4,) [N m]."""
     q, P = _qp(q, P, "coriolis_vector")
     qd = _vector(qd, N, "qd", "coriolis_vector")
-    dD = np.empty((N, N, N))
-    rb_mass_matrix_partials(q, P, dD)
     out = np.empty(N)
-    rb_coriolis(q, qd, dD, out)
+    rb_coriolis(q, qd, mass_matrix_partials(q, P), out)
     return out
 
 
@@ -164,10 +162,8 @@ def coriolis_matrix(q, qd, P) -> np.ndarray:
     """Christoffel C(q, q') (4, 4) [kg m^2/s]."""
     q, P = _qp(q, P, "coriolis_matrix")
     qd = _vector(qd, N, "qd", "coriolis_matrix")
-    dD = np.empty((N, N, N))
-    rb_mass_matrix_partials(q, P, dD)
     C = np.empty((N, N))
-    rb_coriolis_matrix(q, qd, dD, C)
+    rb_coriolis_matrix(q, qd, mass_matrix_partials(q, P), C)
     return C
 
 
