@@ -213,24 +213,27 @@ def test_host_to_a_device_that_stops_reading(kind):
 
 
 # --- CAN: error frames, foreign frames (virtual bus) ------------------------------------------
+def _inject(channel, *messages):
+    """Put ``messages`` on a virtual bus channel from a third node (python-can's own Bus)."""
+    injector = can.Bus(interface="virtual", channel=channel)
+    try:
+        for msg in messages:
+            injector.send(msg)
+    finally:
+        injector.shutdown()
+
+
 def test_can_error_frames_raise_typed_counted_errors_and_the_link_recovers():
     host, device = open_link_pair("virtual")
     with host, device:
-        injector = can.Bus(interface="virtual", channel=host.channel)
-        try:
-            injector.send(can.Message(is_error_frame=True, arbitration_id=CAN_ERR_BUSOFF, dlc=8,
-                                      data=bytes(8)))
-            injector.send(can.Message(is_error_frame=True, arbitration_id=CAN_ERR_CRTL, dlc=8,
-                                      data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0])))  # tx passive
-            injector.send(can.Message(is_error_frame=True, arbitration_id=CAN_ERR_PROT, dlc=8,
-                                      data=bytes(8)))
-            injector.send(can.Message(arbitration_id=0x110, is_extended_id=True, data=b"\x01"))
-            injector.send(can.Message(arbitration_id=0x110, is_extended_id=False,
-                                      is_remote_frame=True, dlc=8))
-            injector.send(can.Message(arbitration_id=0x110, is_extended_id=False, is_fd=True,
-                                      data=bytes(12)))
-        finally:
-            injector.shutdown()
+        _inject(host.channel,
+                can.Message(is_error_frame=True, arbitration_id=CAN_ERR_BUSOFF, dlc=8, data=bytes(8)),
+                can.Message(is_error_frame=True, arbitration_id=CAN_ERR_CRTL, dlc=8,
+                            data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0])),  # tx passive
+                can.Message(is_error_frame=True, arbitration_id=CAN_ERR_PROT, dlc=8, data=bytes(8)),
+                can.Message(arbitration_id=0x110, is_extended_id=True, data=b"\x01"),
+                can.Message(arbitration_id=0x110, is_extended_id=False, is_remote_frame=True, dlc=8),
+                can.Message(arbitration_id=0x110, is_extended_id=False, is_fd=True, data=bytes(12)))
         device.send(_hb(1))
         kinds = []
         for _ in range(3):
@@ -248,12 +251,7 @@ def test_can_error_frames_raise_typed_counted_errors_and_the_link_recovers():
 def test_can_bus_error_messages_name_link_kind_and_detail():
     host, device = open_link_pair("virtual")
     with host, device:
-        injector = can.Bus(interface="virtual", channel=host.channel)
-        try:
-            injector.send(can.Message(is_error_frame=True, arbitration_id=CAN_ERR_BUSOFF, dlc=8,
-                                      data=bytes(8)))
-        finally:
-            injector.shutdown()
+        _inject(host.channel, can.Message(is_error_frame=True, arbitration_id=CAN_ERR_BUSOFF, dlc=8, data=bytes(8)))
         with pytest.raises(BusError, match=r"^can:virtual:cpm-pair-.*: bus off: bus-off \(#1\)$"):
             host.recv(1.0)
 
