@@ -2,7 +2,8 @@
 #
 # For checking the control law alone: actuator inertia averaged over the stroke (as the
 # nominal model does), every scale 1, no friction, no encoder quantisation or noise, no
-# latency. With this plant the emulator's M, C~ q' + G and A are the controller's own
+# latency, and frictionless (back-drivable) drives: the model's ideal transmission (13), so a
+# disabled arm sinks under gravity here, unlike on the real CPM. With this plant the emulator's M, C~ q' + G and A are the controller's own
 # (tests/test_plant_model_agreement.py). Units SI; joint lists [waist, shoulder, elbow, wrist].
 description: "nominal plant: identical to cpm.yaml, no friction, noise or latency"
 
@@ -25,6 +26,9 @@ friction:
   stribeck_velocity: [0.01, 0.01, 0.01, 0.01]  # rad/s (unused without friction)
   viscous: [0.0, 0.0, 0.0, 0.0]              # N m s/rad
   stick_velocity: [0.001, 0.001, 0.001, 0.001] # rad/s (unused without friction)
+
+self_locking:
+  friction_angle: [0.0, 0.0, 0.0, 0.0]       # rad: no thread friction (the model has none)
 
 sensors:
   quantise: false

@@ -11,6 +11,9 @@
 #     joint. At the pitch joints 2-4, F_c is at least 10 % of the largest gravity torque the joint
 #     carries over the workspace; at the waist at least the elbow's value
 #     (tests/test_plant_scenarios.py computes those torques from the model and checks the rule);
+#   * self-locking drives (cpmctl/emulator/self_lock.py, docs/emulator-time.md): the lead screws'
+#     nuts (lambda = 9.0 deg below phi = 11 deg: eta_fwd 0.44, eta_back -0.21) and the worm gear
+#     (lambda = 3 deg, phi = 5.7 deg) hold any load at 0 V; driven, they lose 1 - eta_fwd of the power;
 #   * encoders quantised (2 um of extension, 4096 counts per waist motor revolution, the values of
 #     cpm.yaml's encoders section) plus noise, and one control period of transport latency.
 # Units SI; joint lists [waist, shoulder, elbow, wrist].
@@ -37,6 +40,15 @@ friction:
   stribeck_velocity: [0.02, 0.02, 0.02, 0.02] # rad/s
   viscous: [0.5, 2.0, 1.5, 0.5]               # N m s/rad
   stick_velocity: [0.002, 0.0005, 0.0005, 0.001]  # rad/s, tanh regularisation of sign(v)
+
+self_locking:                  # thread friction of the drives; friction_angle 0 = frictionless
+  worm_lead_angle: 0.0524      # rad (3 deg), single-start 100:1 worm
+  screw_mean_diameter: [0.008, 0.008, 0.008]   # m; lead 4 mm from cpm.yaml's lead_rho -> 9.0 deg
+  friction_angle: [0.0995, 0.192, 0.192, 0.192]  # rad: worm mu 0.1 (5.7 deg); ACME nut 11 deg
+  worm_stiffness: 5.0e+4       # N m/rad at the waist joint (the stick spring)
+  worm_damping: 20.0           # N m s/rad
+  screw_stiffness: 2.0e+7      # N/m nut axial stiffness
+  screw_damping: 2.0e+4        # N s/m
 
 sensors:
   quantise: true               # steps: cpm.yaml encoders (2 um, 4096 counts per motor rev)

@@ -27,11 +27,12 @@ def default_cfg(repo):
 
 
 def conservative(cfg, stop_damping=0.0, friction=False):
-    """The scenario with motor damping, joint friction (unless asked) and stop damping off."""
+    """The scenario with motor damping, joint and drive friction (unless asked) and stop damping off."""
     plant = dataclasses.replace(cfg.plant, motor_B_scale=0.0, end_stop_damping=stop_damping)
     fr = cfg.friction if friction else dataclasses.replace(
         cfg.friction, coulomb=(0.0,) * 4, static=(0.0,) * 4, viscous=(0.0,) * 4)
-    return dataclasses.replace(cfg, plant=plant, friction=fr)
+    lock = cfg.self_locking if friction else dataclasses.replace(cfg.self_locking, friction_angle=(0.0,) * 4)
+    return dataclasses.replace(cfg, plant=plant, friction=fr, self_locking=lock)
 
 
 def random_q(rng, plant, margin=0.05):

@@ -89,6 +89,41 @@ class FrictionSection:
 
 
 @dataclass(frozen=True)
+class SelfLockSection:
+    """The drives' thread friction (cpmctl.emulator.self_lock): a screw or worm of lead angle lambda
+    and friction angle phi has eta_fwd = tan(lambda)/tan(lambda + phi) driven and eta_back =
+    tan(lambda - phi)/tan(lambda) back-driven; phi > lambda (eta_back < 0) is self-locking.
+
+    Defaults: the real CPM. Screws of 4 mm lead (the model's lead_rho) and 8 mm mean diameter:
+    lambda = atan(lead / (pi d_m)) = 9.0 deg, below an ACME nut's phi = atan(mu / cos 14.5 deg)
+    = 11 deg (mu = 0.19, dry bronze/steel): eta_fwd = 0.44, eta_back = -0.22. The 100:1 worm
+    (single start): lambda = 3 deg, phi = 5.7 deg (mu = 0.1, oiled steel on bronze). phi = 0 makes a
+    drive frictionless (the model's ideal transmission).
+    """
+
+    worm_lead_angle: float = param(unit="rad", rule=between(0.001, 0.7), default=0.0524,
+                                   doc="waist worm lead angle lambda (3 deg)")
+    screw_mean_diameter: tuple[float, ...] = param(
+        unit="m", shape=(3,), rule=each(between(0.001, 0.1)), default=(0.008, 0.008, 0.008),
+        doc="lead screws' mean thread diameter d_m; the lead is 2 pi / lead_rho of the model",
+    )
+    friction_angle: tuple[float, ...] = param(
+        unit="rad", shape=(4,), rule=each(between(0.0, 0.7)), default=(0.0995, 0.192, 0.192, 0.192),
+        doc="phi = atan(mu / cos(thread half-angle)), [worm, shoulder, elbow, wrist screws]",
+    )
+    worm_stiffness: float = param(unit="N m/rad", rule=gt(0), default=5.0e4,
+                                  doc="worm mesh torsional stiffness at the waist joint (the stick spring)")
+    worm_damping: float = param(unit="N m s/rad", rule=ge(0), default=20.0, doc="its parallel damper")
+    screw_stiffness: float = param(unit="N/m", rule=gt(0), default=2.0e7,
+                                   doc="screw/nut axial stiffness (the stick spring, on the extension)")
+    screw_damping: float = param(unit="N s/m", rule=ge(0), default=2.0e4, doc="its parallel damper")
+
+    @property
+    def enabled(self) -> bool:
+        return any(phi > 0.0 for phi in self.friction_angle)
+
+
+@dataclass(frozen=True)
 class SensorSection:
     """Encoders: the linear axes read the extension d_i, the waist its motor-shaft angle."""
 
@@ -137,6 +172,7 @@ class EmulatorConfig:
 
     plant: PlantSection
     friction: FrictionSection = param(default=FrictionSection())
+    self_locking: SelfLockSection = param(default=SelfLockSection())
     sensors: SensorSection = param(default=SensorSection())
     firmware: FirmwareSection = param(default=FirmwareSection())
     latency_periods: int = param(rule=between(0, 100), default=0, doc="transport latency of a voltage command")
@@ -195,6 +231,7 @@ def finish_emulator(cfg: EmulatorConfig, source: str) -> EmulatorConfig:
     faults = cfg.faults if cfg.faults != () else types.MappingProxyType({})
     cfg = dataclasses.replace(cfg, source=source, robot=robot, faults=faults)
     _check_initial_pose(cfg)
+    _check_lead_angles(cfg)
     from cpmctl.emulator.stability import check_friction_stability  # needs the model kernels
 
     check_friction_stability(cfg)
@@ -214,3 +251,30 @@ def _check_initial_pose(cfg: EmulatorConfig) -> None:
                 f"plant.initial_q[{i}]",
                 f"{name} angle {q:g} rad is outside the joint limits [{lo:g}, {hi:g}] rad of {cfg.plant.model}",
             )
+
+
+def screw_lead_angles(cfg: EmulatorConfig) -> tuple[float, float, float, float]:
+    """lambda [rad] of [worm, shoulder, elbow, wrist screws]: screws atan(lead / (pi d_m)), lead =
+    2 pi / lead_rho of the nominal model (cpm.yaml)."""
+    import math
+
+    from cpmctl.config.robot import ACTUATORS
+
+    assert cfg.robot is not None
+    sl = cfg.self_locking
+    screws = []
+    for name, dm in zip(ACTUATORS, sl.screw_mean_diameter, strict=True):
+        lead = 2.0 * math.pi / getattr(cfg.robot.motors, name).lead_rho
+        screws.append(math.atan(lead / (math.pi * dm)))
+    return (sl.worm_lead_angle, *screws)
+
+
+def _check_lead_angles(cfg: EmulatorConfig) -> None:
+    """tan(lambda + phi) must stay finite with a margin (lambda + phi <= 80 deg)."""
+    import math
+
+    for i, (lam, phi) in enumerate(zip(screw_lead_angles(cfg), cfg.self_locking.friction_angle, strict=True)):
+        if lam + phi > math.radians(80.0):
+            key = "self_locking.worm_lead_angle" if i == 0 else f"self_locking.screw_mean_diameter[{i - 1}]"
+            raise ConfigError(cfg.source, key, f"lead angle {lam:.4g} rad + friction angle {phi:.4g} rad "
+                              "exceeds 80 deg: no such thread drives a load")

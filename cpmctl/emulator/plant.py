@@ -13,8 +13,9 @@ import numpy as np
 
 from cpmctl.config.emulator import EmulatorConfig
 from cpmctl.config.robot import RobotParams
-from cpmctl.emulator import actuator_motion, friction, true_dynamics
+from cpmctl.emulator import actuator_motion, friction, self_lock, true_dynamics
 from cpmctl.emulator import plant_layout as X
+from cpmctl.emulator.self_lock import preload_anchors_k
 from cpmctl.emulator.true_dynamics import advance_k, encoder_view_k, make_work, terms_k, total_energy_k
 from cpmctl.emulator.true_params import pack_true_plant
 from cpmctl.errors import ModelError
@@ -38,7 +39,8 @@ _layout_checked = False
 def _check_layout() -> None:
     global _layout_checked
     if not _layout_checked:
-        X.check_compiled_layout(actuator_motion.layout_seen_k, friction.layout_seen_k, true_dynamics.layout_seen_k)
+        X.check_compiled_layout(actuator_motion.layout_seen_k, friction.layout_seen_k, self_lock.layout_seen_k,
+                                true_dynamics.layout_seen_k)
         _layout_checked = True
 
 
@@ -57,6 +59,7 @@ class TruePlant:
         self._work = make_work(self.P)
         self._act = np.zeros((3, 3))
         self.x = np.zeros(X.STATE_LEN)
+        self.lock_anchor = np.zeros(4)  # the self-locking drives' friction anchors [rad] (plant state)
         self.u_applied = np.zeros(4)
         self.limited_mask = 0
         self.cycles = 0
@@ -66,12 +69,17 @@ class TruePlant:
 
     def _warm_up(self) -> None:
         """Load (or compile) the period kernel now, on a scratch state, not in the first cycle."""
-        advance_k(self.x.copy(), np.zeros(4), self.P, self.X, self.substeps, self.h, make_work(self.P))
+        x = self.x.copy()
+        advance_k(x, x[:4].copy(), np.zeros(4), self.P, self.X, self.substeps, self.h, make_work(self.P))
 
     # --- state --------------------------------------------------------------------------------
     def reset(self, q, qd=(0.0, 0.0, 0.0, 0.0)) -> None:
         self.x[:4] = _vec4(q, "q")
         self.x[4:] = _vec4(qd, "qd")
+        # the drives' contact springs start carrying the load at (q, q'), as after standing still
+        w = self._work
+        terms_k(self.x[:4], self.x[4:], self.P, self.X, w)
+        preload_anchors_k(self.x[:4], w[15], w[5][1], self.lock_anchor, self.X, w[16])
         encoder_view_k(self.x, self.P, self._act, self._work[14])
         self.u_applied[:] = 0.0
         self.limited_mask = 0
@@ -99,7 +107,8 @@ class TruePlant:
         the kernel's NaN handling (a NaN voltage applies 0 V and counts as limited).
         """
         u_arr = u if isinstance(u, np.ndarray) and u.dtype == np.float64 else np.asarray(u, dtype=np.float64)
-        self.limited_mask = advance_k(self.x, u_arr, self.P, self.X, self.substeps, self.h, self._work)
+        self.limited_mask = advance_k(self.x, self.lock_anchor, u_arr, self.P, self.X, self.substeps, self.h,
+                                      self._work)
         self.u_applied[:] = self._work[12]
         self.encoder_view = self._work[14]
         self.cycles += 1
@@ -129,9 +138,12 @@ class TruePlant:
         return y
 
     def energy(self, x=None) -> float:
-        """Total mechanical energy [J] (kinetic incl. rotors, potential, end-stop springs)."""
-        xx = self.x if x is None else np.ascontiguousarray(x, dtype=np.float64)
-        return float(total_energy_k(xx, self.P, self.X, self._work))
+        """Total mechanical energy [J] (kinetic incl. rotors, potential, end-stop springs, and for the
+        plant's own state the drives' contact springs; a given x is taken with them relaxed)."""
+        if x is None:
+            return float(total_energy_k(self.x, self.lock_anchor, self.P, self.X, self._work))
+        xx = np.ascontiguousarray(x, dtype=np.float64)
+        return float(total_energy_k(xx, xx[:4].copy(), self.P, self.X, self._work))
 
     def terms(self, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(M, bias = C~ q' + G, A) of the TRUE plant at (q, q'), fresh arrays (tests, tools)."""

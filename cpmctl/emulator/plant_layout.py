@@ -2,7 +2,7 @@
 
 ``P`` (:mod:`cpmctl.model.layout`) carries the true geometry, link inertial parameters and
 motors; ``X`` carries what only the true plant has: the actuators' mass data for the
-extension-dependent inertia, joint friction, the stroke end stops and the voltage limit.
+extension-dependent inertia, joint friction, the stroke end stops, the voltage limit and the self-locking drives.
 Joint-indexed blocks are [waist, shoulder, elbow, wrist]; actuator blocks [shoulder, elbow, wrist].
 
 numba's on-disk cache keys a kernel on its OWN source file, so a kernel compiled against an
@@ -35,14 +35,22 @@ STOP_K = 36  # [N/m]
 STOP_C = 37  # [N s/m]
 VOLTAGE_LIMIT = 38  # |u_i| <= this [V]
 
-X_LEN = 39
+# self-locking drives (cpmctl.emulator.self_lock), per joint (4,) each
+LOCK_RAISE = 39  # holding capacity per unit load torque, slip raising the load: 1/eta_fwd - 1
+LOCK_LOWER = 43  # the same, slip lowering it: 1 - eta_back (> 1: self-locking)
+LOCK_K = 47  # contact stiffness: waist [N m/rad] at the joint, actuators [N/m] on the extension
+LOCK_C = 51  # contact damping: waist [N m s/rad], actuators [N s/m]
+LOCK_ON = 55  # 1.0: any capacity factor is nonzero; 0.0: the drives are frictionless
+
+X_LEN = 56
 
 # the state vector x of the integrator: [q (4) rad, q' (4) rad/s]
 STATE_LEN = 8
 
 # Every index above plus the model layout's block starts, as the kernels see them.
 LAYOUT = (HOUSING_ANGLE, HOUSING_X, HOUSING_Y, M_HOUSING, M_ROD, VARYING, F_COULOMB, F_STATIC, V_STRIBECK,
-          B_VISCOUS, V_STICK, STOP_K, STOP_C, VOLTAGE_LIMIT, X_LEN, STATE_LEN,
+          B_VISCOUS, V_STICK, STOP_K, STOP_C, VOLTAGE_LIMIT, LOCK_RAISE, LOCK_LOWER, LOCK_K, LOCK_C, LOCK_ON,
+          X_LEN, STATE_LEN,
           _model.PI0, _model.ACT0, _model.MOT0, _model.P_LEN, _model.GRAVITY)
 
 

@@ -2,8 +2,10 @@
 
 An explicit RK4 step h is stable for a linear mode with real eigenvalue -lambda while
 h lambda < 2.78, and for an oscillation of frequency omega while h omega < 2.83. The stiffest
-parts of the true plant are the friction regularisation (slope F_s / v_stick) and the stroke end
-stops (spring k l'^2, damper c l'^2 in joint space). Each acts through the joint's effective
+parts of the true plant are the friction regularisation (slope F_s / v_stick), the stroke end
+stops (spring k l'^2, damper c l'^2 in joint space) and the self-locking drives' stick spring and
+damper (:mod:`cpmctl.emulator.self_lock`: the same form, k_ax l'^2 and c_ax l'^2, and the worm's
+torsional k, c at the waist). Each acts through the joint's effective
 inverse inertia [M^-1]_ii, whose largest value over the workspace is sampled here. The check
 keeps a margin (h lambda <= 1, h omega <= 1) so stick-slip and end-stop contact never excite
 the integrator.
@@ -58,6 +60,7 @@ def check_friction_stability(cfg: EmulatorConfig) -> None:
                 f"is too stiff for the integrator step {h:g} s (h lambda = {h * lam:.3g} > {STABILITY_MARGIN:g});"
                 f" use stick_velocity >= {need:.3g} rad/s or more plant.substeps",
             )
+    check_lock_stability(cfg, h, inv, stop)
     k, c = cfg.plant.end_stop_stiffness, cfg.plant.end_stop_damping
     for i in range(3):
         omega = float(np.sqrt(k * stop[i]))
@@ -76,3 +79,24 @@ def check_friction_stability(cfg: EmulatorConfig) -> None:
                 f"{JOINTS[i + 1]} end stop: damping {c:g} N s/m is too stiff for the step {h:g} s "
                 f"(h lambda = {h * lam:.3g} > {STABILITY_MARGIN:g})",
             )
+
+
+def check_lock_stability(cfg: EmulatorConfig, h: float, inv: np.ndarray, stop: np.ndarray) -> None:
+    """The self-locking drives' contact spring and damper against the step h (only when enabled)."""
+    sl = cfg.self_locking
+    if not sl.enabled:
+        return
+    springs = [("self_locking.worm_stiffness", "self_locking.worm_damping", sl.worm_stiffness, sl.worm_damping,
+                inv[0], JOINTS[0])]
+    for i in range(3):
+        springs.append(("self_locking.screw_stiffness", "self_locking.screw_damping", sl.screw_stiffness,
+                        sl.screw_damping, stop[i], JOINTS[i + 1]))
+    for key_k, key_c, k, c, gain, name in springs:
+        omega = float(np.sqrt(k * gain))
+        if h * omega > STABILITY_MARGIN:
+            raise ConfigError(cfg.source, key_k, f"{name} drive: contact stiffness {k:g} rings at {omega:.4g} rad/s "
+                              f"in joint space, too stiff for the step {h:g} s (h omega = {h * omega:.3g} > "
+                              f"{STABILITY_MARGIN:g})")
+        if h * c * gain > STABILITY_MARGIN:
+            raise ConfigError(cfg.source, key_c, f"{name} drive: contact damping {c:g} is too stiff for the "
+                              f"step {h:g} s (h lambda = {h * c * gain:.3g} > {STABILITY_MARGIN:g})")

@@ -16,9 +16,12 @@
 * Motor and lead screw, (13) -> (15), with the TRUE J_m, B, K, r, rho
   (:func:`cpmctl.model.dynamics.add_motor_terms_k`).
 * Friction and end stops: :mod:`cpmctl.emulator.friction`. Voltage clipped at the limit.
+* The self-locking screws and worm gear: :mod:`cpmctl.emulator.self_lock`, a friction element
+  whose capacity follows the rigid-body load C~_rb q' + G of each joint (motor terms excluded).
 
 One call of :func:`advance_k` integrates one whole control period (all substeps); nothing
-allocates. State x = [q (4) rad, q' (4) rad/s].
+allocates. State x = [q (4) rad, q' (4) rad/s], plus the drives' friction anchors (4,) [rad],
+which slide after each RK4 step (the plastic part of the elasto-plastic lock, fixed within it).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from cpmctl.control.linalg import lu_factor_k, lu_solve_k
 from cpmctl.emulator import plant_layout as X
 from cpmctl.emulator.actuator_motion import add_actuator_pi_and_partial_k
 from cpmctl.emulator.friction import end_stop_energy_k, end_stop_torque_k, joint_friction_k
+from cpmctl.emulator.self_lock import add_lock_torque_k, lock_spring_energy_k, slide_anchors_k
 from cpmctl.model import layout as L
 from cpmctl.model._generated_rigid_body import (
     rb_gravity_pi,
@@ -72,6 +76,8 @@ def make_work(P: np.ndarray) -> tuple:
         np.zeros(4),  # 12 saturated voltage
         np.zeros(8),  # 13 q, q' of the stage being evaluated
         np.zeros(4),  # 14 what the encoders see at the end: r_1 q_1 [rad], d_2..d_4 [m]
+        np.zeros(4),  # 15 rigid-body load C~_rb q' + G of each joint (the lock's normal load)
+        np.zeros((2, 4)),  # 16 the lock's joint-space stiffness and damping
     )
 
 
@@ -113,8 +119,9 @@ def _add_actuator_motion_terms(q, geo, g, dpi, Dk, dD, G):
 
 
 @njit(cache=True)
-def true_terms_k(q, qd, P, Xp, pi, dpi, Dk, dD, G, act, M, bias, A):
-    """M, bias = C~_true q' + G_true, A and the actuator maps act (rows l, l', l'') at (q, q')."""
+def true_terms_k(q, qd, P, Xp, pi, dpi, Dk, dD, G, act, M, bias, A, load):
+    """M, bias = C~_true q' + G_true, A and the actuator maps act (rows l, l', l'') at (q, q');
+    load = the rigid-body part of bias (C_rb q' + G, before the motor terms)."""
     geo = P[_GEO0:_GEO1]
     g = P[L.GRAVITY]
     varying = _true_inertial_params(q, P, Xp, pi, dpi)
@@ -125,6 +132,7 @@ def true_terms_k(q, qd, P, Xp, pi, dpi, Dk, dD, G, act, M, bias, A):
     rb_coriolis(q, qd, dD, bias)
     for i in range(4):
         bias[i] += G[i]
+        load[i] = bias[i]
     actuator_maps_k(q, P, act[0], act[1], act[2])
     add_motor_terms_k(q, qd, P, act, M, bias, A)
 
@@ -132,7 +140,7 @@ def true_terms_k(q, qd, P, Xp, pi, dpi, Dk, dD, G, act, M, bias, A):
 @njit(cache=True)
 def terms_k(q, qd, P, Xp, w):
     """:func:`true_terms_k` with the scratch tuple; results in w[6] (M), w[7] (bias), w[8] (A)."""
-    true_terms_k(q, qd, P, Xp, w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8])
+    true_terms_k(q, qd, P, Xp, w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[15])
 
 
 @njit(cache=True)
@@ -156,15 +164,17 @@ def saturate_k(u, Xp, out):
 
 
 @njit(cache=True)
-def state_derivative_k(x, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, xdot):
-    """xdot = [q', q''] with q'' from M q'' = A u + tau_f + tau_stop - bias. qq: (8,) scratch."""
+def state_derivative_k(x, anchor, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, load, gains,
+                       xdot):
+    """xdot = [q', q''] with q'' from M q'' = A u + tau_f + tau_stop + tau_lock - bias. qq: (8,) scratch."""
     for i in range(8):
         qq[i] = x[i]
     q = qq[0:4]
     qd = qq[4:8]
-    true_terms_k(q, qd, P, Xp, pi, dpi, Dk, dD, G, act, M, bias, A)
+    true_terms_k(q, qd, P, Xp, pi, dpi, Dk, dD, G, act, M, bias, A, load)
     joint_friction_k(qd, Xp, tau)
     end_stop_torque_k(qd, P, Xp, act, tau)
+    add_lock_torque_k(q, qd, load, act[1], anchor, Xp, gains, tau)
     for i in range(4):
         tau[i] += A[i, i] * usat[i] - bias[i]
     lu_factor_k(M, piv, 4)
@@ -174,11 +184,13 @@ def state_derivative_k(x, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, 
 
 
 @njit(cache=True)
-def advance_k(x, u, P, Xp, n_sub, h, w):
-    """Integrate x over n_sub RK4 steps of h [s] with constant voltage u (clipped). Returns the
-    clip mask (bit i: axis i was limited); w[14] gets the encoders' view of the final state."""
-    pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, st, usat, qq, meas = (
-        w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14])
+def advance_k(x, anchor, u, P, Xp, n_sub, h, w):
+    """Integrate x over n_sub RK4 steps of h [s] with constant voltage u (clipped); the lock's
+    anchors (4,) slide after each step. Returns the clip mask (bit i: axis i was limited); w[14]
+    gets the encoders' view of the final state."""
+    pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, st, usat, qq, meas, load, gains = (
+        w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14], w[15],
+        w[16])
     mask = saturate_k(u, Xp, usat)
     k1 = st[0]
     k2 = st[1]
@@ -187,18 +199,23 @@ def advance_k(x, u, P, Xp, n_sub, h, w):
     xs = st[4]
     n = X.STATE_LEN
     for _ in range(n_sub):
-        state_derivative_k(x, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, k1)
+        state_derivative_k(x, anchor, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, load,
+                           gains, k1)
         for i in range(n):
             xs[i] = x[i] + 0.5 * h * k1[i]
-        state_derivative_k(xs, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, k2)
+        state_derivative_k(xs, anchor, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, load,
+                           gains, k2)
         for i in range(n):
             xs[i] = x[i] + 0.5 * h * k2[i]
-        state_derivative_k(xs, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, k3)
+        state_derivative_k(xs, anchor, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, load,
+                           gains, k3)
         for i in range(n):
             xs[i] = x[i] + h * k3[i]
-        state_derivative_k(xs, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, k4)
+        state_derivative_k(xs, anchor, usat, P, Xp, qq, pi, dpi, Dk, dD, G, act, M, bias, A, tau, piv, load,
+                           gains, k4)
         for i in range(n):
             x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        slide_anchors_k(x, load, anchor, Xp, gains)  # load, gains: of the k4 stage, near the step's end
     encoder_view_k(x, P, act, meas)
     return mask
 
@@ -213,8 +230,9 @@ def encoder_view_k(x, P, act, meas):
 
 
 @njit(cache=True)
-def total_energy_k(x, P, Xp, w):
-    """1/2 q'^T M_true q' + V_true(q) + end-stop spring energy [J] (rotor kinetic energy is in M)."""
+def total_energy_k(x, anchor, P, Xp, w):
+    """1/2 q'^T M_true q' + V_true(q) + end-stop and lock spring energy [J] (rotor kinetic energy is
+    in M)."""
     q = x[0:4]
     qd = x[4:8]
     terms_k(q, qd, P, Xp, w)
@@ -224,7 +242,7 @@ def total_energy_k(x, P, Xp, w):
         for j in range(4):
             kin += 0.5 * qd[i] * M[i, j] * qd[j]
     pot = rb_potential_pi(q, P[_GEO0:_GEO1], w[0], P[L.GRAVITY])
-    return kin + pot + end_stop_energy_k(P, Xp, w[5])
+    return kin + pot + end_stop_energy_k(P, Xp, w[5]) + lock_spring_energy_k(q, anchor, w[5][1], Xp, w[16])
 
 
 _LAYOUT = X.LAYOUT

@@ -11,9 +11,10 @@ import dataclasses
 
 import numpy as np
 
-from cpmctl.config.emulator import EmulatorConfig
+from cpmctl.config.emulator import EmulatorConfig, screw_lead_angles
 from cpmctl.config.robot import ACTUATORS, JOINTS, LINKS, RobotParams
 from cpmctl.emulator import plant_layout as X
+from cpmctl.emulator.self_lock import capacity_factors
 from cpmctl.model.robot_model import actuator_mass_data, pack
 
 
@@ -100,4 +101,12 @@ def pack_true_plant(cfg: EmulatorConfig) -> tuple[np.ndarray, np.ndarray, RobotP
     x[X.STOP_K] = cfg.plant.end_stop_stiffness
     x[X.STOP_C] = cfg.plant.end_stop_damping
     x[X.VOLTAGE_LIMIT] = params.voltage_limit
+    sl = cfg.self_locking
+    for i, (lam, phi) in enumerate(zip(screw_lead_angles(cfg), sl.friction_angle, strict=True)):
+        x[X.LOCK_RAISE + i], x[X.LOCK_LOWER + i] = capacity_factors(lam, phi) if phi > 0.0 else (0.0, 0.0)
+    x[X.LOCK_K] = sl.worm_stiffness
+    x[X.LOCK_C] = sl.worm_damping
+    x[X.LOCK_K + 1 : X.LOCK_K + 4] = sl.screw_stiffness
+    x[X.LOCK_C + 1 : X.LOCK_C + 4] = sl.screw_damping
+    x[X.LOCK_ON] = 1.0 if sl.enabled else 0.0
     return P, x, params
