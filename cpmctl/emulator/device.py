@@ -13,6 +13,11 @@ own: ``now`` (monotonic wall time [s]) is passed in. Two clock modes:
   the emulator was descheduled are answered one period apart, see :meth:`_pace`).
   A late controller is simply late: its previous voltage (or 0 V after the watchdog) stays on.
 
+Host gaps (:mod:`cpmctl.emulator.host_clock`, docs/emulator-time.md): with ``detect_host_gaps``
+(the serving loop sets it) the firmware and the plant run on the host clock minus the time this
+process could not run; every public entry converts the host time ``now`` it is given into that
+firmware time first. Commands found queued after a gap give back one period each (paced).
+
 Latency: a voltage command takes effect ``latency_periods`` plant cycles after it was received.
 The amplifier output is 0 V whenever the firmware is not ENABLED (the delay line is flushed).
 """
@@ -25,6 +30,7 @@ from cpmctl.config.emulator import EmulatorConfig, FaultSpec
 from cpmctl.emulator.choices import CLOCKS, LOCKSTEP, REALTIME  # noqa: F401 - re-exported
 from cpmctl.emulator.faults import BUS_OFF, SEND, FaultInjector, Outgoing
 from cpmctl.emulator.firmware import FirmwareTiming, FirmwareTwin
+from cpmctl.emulator.host_clock import HostGapClock
 from cpmctl.emulator.plant import TruePlant
 from cpmctl.emulator.sensors import EncoderModel
 from firmware_protocol import DeviceState, Fault, Frame, MsgId, encode
@@ -36,7 +42,7 @@ _ENABLED = DeviceState.ENABLED
 class EmulatedDevice:
     """One emulated CPM: ``receive(frame, now)`` and ``update(now)`` return what to transmit."""
 
-    def __init__(self, cfg: EmulatorConfig, clock: str = LOCKSTEP):
+    def __init__(self, cfg: EmulatorConfig, clock: str = LOCKSTEP, detect_host_gaps: bool = False):
         if clock not in CLOCKS:
             raise ValueError(f"clock must be one of {CLOCKS}, got {clock!r}")
         self.cfg = cfg
@@ -48,6 +54,7 @@ class EmulatedDevice:
         self.encoders = EncoderModel(cfg)
         self.faults = FaultInjector(cfg.faults, fw.control_period)
         self.period = fw.control_period
+        self.host_clock = HostGapClock(self.period, detect=detect_host_gaps)
         self.latency = cfg.latency_periods
         self._delay_line = np.zeros((self.latency + 1, 4))  # a ring of the commands in flight
         self._target = np.zeros(4)  # the newest accepted command while ENABLED [V]
@@ -75,8 +82,13 @@ class EmulatedDevice:
 
     # --- inputs ----------------------------------------------------------------------------------
     def receive(self, frame: Frame, now: float, queued_after: int = 0) -> list[Outgoing]:
-        """One frame from the host. ``queued_after``: real time only, how many more VOLTAGE_CMDs
-        were read with this one and wait behind it (see :meth:`_pace`)."""
+        """One frame from the host at host time ``now``. ``queued_after``: real time only, how many
+        more VOLTAGE_CMDs were read with this one and wait behind it (see :meth:`_pace`)."""
+        self.host_clock.observe(now)
+        return self._receive(frame, self.host_clock.now(now), queued_after)
+
+    def _receive(self, frame: Frame, now: float, queued_after: int) -> list[Outgoing]:
+        """:meth:`receive` at firmware time ``now``."""
         self.counters["rx_frames"] += 1
         out: list[Outgoing] = []
         is_voltage = frame.can_id == MsgId.VOLTAGE_CMD
@@ -108,17 +120,25 @@ class EmulatedDevice:
 
     def receive_batch(self, frames: list[Frame], now: float) -> list[Outgoing]:
         """Frames read together from the host, in order; in real time each VOLTAGE_CMD learns how
-        many more wait behind it (the pacing of :meth:`_pace`)."""
+        many more wait behind it (the pacing of :meth:`_pace`). After a host gap, each queued
+        VOLTAGE_CMD gives one period back to the firmware clock (they were sent while the
+        emulated MCU could not run; it answers them one period apart)."""
         out: list[Outgoing] = []
         behind = sum(1 for f in frames if f.can_id == MsgId.VOLTAGE_CMD)
+        clk = self.host_clock
+        clk.observe(now)
+        clk.credit(behind)
+        now = clk.now(now)
         for f in frames:
             if f.can_id == MsgId.VOLTAGE_CMD:
                 behind -= 1
-            out.extend(self.receive(f, now, behind))
+            out.extend(self._receive(f, now, behind))
         return out
 
     def update(self, now: float) -> list[Outgoing]:
         """Timers: the watchdog and periodic STATUS; in real time also the plant's periods."""
+        self.host_clock.observe(now)
+        now = self.host_clock.now(now)
         out: list[Outgoing] = []
         if self.clock == REALTIME:
             self._advance(self._periods_due(now), now, out)
@@ -126,15 +146,17 @@ class EmulatedDevice:
         self._cut_if_disabled()
         return out
 
-    def _periods_due(self, now: float) -> int:
-        """Real time: plant periods whose end has passed on the wall clock but not been run."""
+    def _periods_due(self, now: float, backlog: int = 0) -> int:
+        """Real time: plant periods whose end has passed on the firmware clock but not been run
+        (at most MAX_CATCH_UP, or one per queued command and this one: a paced backlog)."""
         if self._t0 is None:
             self._t0 = now - self.plant_time
         due = int((now - self._t0) / self.period) - self.cycle
-        if due > MAX_CATCH_UP:
-            self.counters["late_periods"] += due - MAX_CATCH_UP
-            self._t0 += (due - MAX_CATCH_UP) * self.period
-            due = MAX_CATCH_UP
+        cap = max(MAX_CATCH_UP, backlog + 1)
+        if due > cap:
+            self.counters["late_periods"] += due - cap
+            self._t0 += (due - cap) * self.period
+            due = cap
         return due
 
     def _advance(self, periods: int, now: float, out: list[Outgoing]) -> None:
@@ -157,16 +179,16 @@ class EmulatedDevice:
         the periods due are shared out: all but ``queued_after`` of them run before this
         command, and each command behind it gets one more (its sample one period later).
         """
-        due = self._periods_due(now)
+        due = self._periods_due(now, queued_after)
         if due > queued_after:
             self._advance(due - queued_after, now, out)
         if queued_after and due:
             self.counters["paced_commands"] += 1
 
     def next_deadline(self, now: float) -> float:
-        """Real time: the wall time of the next plant period (lock-step: now + one period)."""
+        """Real time: the host time of the next plant period (lock-step: now + one period)."""
         if self.clock == REALTIME and self._t0 is not None:
-            return self._t0 + (self.cycle + 1) * self.period
+            return self._t0 + (self.cycle + 1) * self.period + self.host_clock.removed
         return now + self.period
 
     def power_off(self) -> None:
@@ -238,7 +260,9 @@ class EmulatedDevice:
 
     # --- status ----------------------------------------------------------------------------------
     def status(self, now: float) -> dict:
+        """A snapshot at host time ``now`` (firmware times in it are on the firmware clock)."""
         fw = self.firmware
+        now = self.host_clock.now(now)
         age = fw.watchdog_age(now)
         return {
             "clock": self.clock,
@@ -266,4 +290,5 @@ class EmulatedDevice:
             "counters": {**self.counters, **fw.counters, **{"seq_" + k: v for k, v in fw.tracker.counters.items()},
                          **{"fault_" + k: v for k, v in self.faults.counters.items()}},
             "injections": self.faults.active(),
+            "host_gaps": self.host_clock.status(),
         }

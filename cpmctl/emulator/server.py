@@ -76,7 +76,8 @@ class EmulatorServer:
         self.link_path = link
         self.socket_path = socket_path
         self.busy_poll = busy_poll  # poll the link without sleeping (a firmware never sleeps)
-        self.device = EmulatedDevice(cfg, clock)
+        # the firmware clock leaves out the time this process could not run (host_clock.py)
+        self.device = EmulatedDevice(cfg, clock, detect_host_gaps=True)
         self.lock = threading.Lock()
         self.counters = {"link_errors": 0, "tx_dropped": 0}
         self.last_link_error = ""
