@@ -132,6 +132,64 @@ def test_watchdog_when_the_controller_is_killed_mid_motion(tmp_path, repo):
           file=sys.stderr)
 
 
+def _enabled_pair(tmp_path, repo):
+    """A real-time emulator and the CONTROLLER child, ENABLED and commanding its voltage."""
+    emu, link, sock = start_emulator(tmp_path, repo, "--transport", "serial", "--clock", "realtime")
+    ctl = subprocess.Popen([PY, "-c", CONTROLLER, str(link)], stdout=subprocess.PIPE, text=True)
+    assert ctl.stdout.readline().strip() == "enabled"
+    deadline = time.monotonic() + 10.0
+    st = request(str(sock), {"cmd": "status"})
+    while not (st["state"] == "ENABLED" and st["applied_voltage_V"] == [0.0, 6.0, -4.0, 2.0]):
+        assert time.monotonic() < deadline, st
+        time.sleep(0.01)
+        st = request(str(sock), {"cmd": "status"})
+    return emu, ctl, sock
+
+
+def test_sigstop_of_the_controller_alone_past_the_watchdog_trips_it(tmp_path, repo):
+    """The controller process stopped for 0.6 s (its watchdog is 0.2 s) while the emulator runs:
+    the emulated firmware saw no command and trips, as the robot's would."""
+    emu, ctl, sock = _enabled_pair(tmp_path, repo)
+    try:
+        os.kill(ctl.pid, signal.SIGSTOP)
+        time.sleep(0.6)
+        st = request(str(sock), {"cmd": "status"})
+        os.kill(ctl.pid, signal.SIGCONT)
+        assert st["watchdog_tripped"] and st["state"] == "FAULT", st["watchdog"]
+        assert st["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0]
+        assert st["watchdog"]["tripped_after_feed_s"] > st["watchdog"]["timeout_s"]
+    finally:
+        ctl.kill()
+        ctl.wait()
+        stop_emulator(emu)
+
+
+def test_sigstop_of_the_emulator_alone_does_not_trip_it(tmp_path, repo):
+    """The emulator process stopped for 0.6 s (watchdog 0.2 s) while the controller kept sending:
+    the firmware clock leaves the gap out, the queued commands are paced and feed the watchdog,
+    no trip; its status counts the gap."""
+    emu, ctl, sock = _enabled_pair(tmp_path, repo)
+    try:
+        before = request(str(sock), {"cmd": "status"})
+        os.kill(emu.pid, signal.SIGSTOP)
+        time.sleep(0.6)
+        os.kill(emu.pid, signal.SIGCONT)
+        time.sleep(0.3)
+        st = request(str(sock), {"cmd": "status"})
+        assert st["state"] == "ENABLED" and not st["watchdog_tripped"], (st["faults"], st["watchdog"])
+        gaps = st["host_gaps"]
+        assert gaps["count"] >= 1 and gaps["longest_s"] >= 0.55, gaps
+        # the commands queued meanwhile were paced (the pty holds about 100 of them; then the
+        # controller's own write blocks until the emulator reads again)
+        assert gaps["credited_periods"] >= 50, gaps
+        assert st["counters"]["paced_commands"] > before["counters"]["paced_commands"]
+        print(f"emulator SIGSTOP 0.6 s: host_gaps {gaps}", file=sys.stderr)
+    finally:
+        ctl.kill()
+        ctl.wait()
+        stop_emulator(emu)
+
+
 class SlcanHost:
     def __init__(self, path):
         self.link = CanLink("slcan", str(path), sleep_after_open=0).open()
