@@ -1,7 +1,9 @@
 """The firmware's twin: the device behaviour of ``firmware_protocol/SPEC.md``. Pure logic, no I/O.
 
 Time is passed in: ``handle(frame, now, plant_time)`` and ``tick(now, plant_time)``, where ``now``
-is the monotonic wall clock [s] and ``plant_time`` the emulated time [s]. Frames are decoded and
+is the firmware clock [s] (the host's monotonic clock minus the emulator process's own stalls,
+:mod:`cpmctl.emulator.host_clock`; "wall clock" below means this clock) and ``plant_time`` the
+emulated time [s]. Frames are decoded and
 replies encoded by the protocol's own codec (the caller encodes the messages returned here).
 
 State machine (DeviceState)::
