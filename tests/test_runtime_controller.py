@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cpmctl.config.control import load_control
-from cpmctl.config.runtime import RuntimeSections, SafetyConfig
+from cpmctl.config.runtime import ApproachConfig, RuntimeSections, SafetyConfig
 from cpmctl.runtime.controller import Controller
 from cpmctl.runtime.modes import Mode
 from cpmctl.transport.base import Link
@@ -362,7 +362,8 @@ def test_a_start_on_the_circle_axis_is_a_singularity_fault_with_a_controlled_sto
     assert inverse_kinematics_k(np.array([0.0, 0.5, 0.1, 0.0]), m.P, -1.0, q) == 0  # paper-fig4's centre
     fw = FirmwareDouble(reading_of(m, q))
     fw.open()
-    ctl = Controller(control, RuntimeSections(), fw)
+    # the law itself on the axis: capture the start directly (the governor would approach sigma(0) first)
+    ctl = Controller(control, RuntimeSections(approach=ApproachConfig(capture_distance=0.2)), fw)
     ctl.handshake(sleep=lambda s: None)
     assert ctl.request({"cmd": "start", "path": "paper-fig4"})["ok"]
     run(ctl, fw, 2)

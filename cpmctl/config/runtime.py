@@ -179,6 +179,34 @@ class StopConfig:
 
 
 @dataclass(frozen=True)
+class ApproachConfig:
+    """The approach governor: a start far from the path first moves the arm in joint space to the
+    nearest path point (bounded speeds), then hands over to path following (docs/approach.md)."""
+
+    capture_distance: float = param(
+        unit="m", default=0.025, rule=gt(0.0),
+        doc="a start with the wrist closer than this to the path follows it at once (no approach)",
+    )
+    max_wrist_speed: float = param(
+        unit="m/s", default=0.15, rule=between(0.001, 1.0), doc="bound on the wrist point's speed during the approach"
+    )
+    max_joint_velocity: tuple[float, ...] = param(
+        unit="rad/s", shape=(4,), default=(0.5, 0.5, 0.5, 0.5), rule=each(between(0.01, 1.0)),
+        doc="per joint, well under the estimator's plausibility bounds",
+    )
+    max_joint_acceleration: tuple[float, ...] = param(
+        unit="rad/s^2", shape=(4,), default=(1.0, 1.0, 1.0, 1.0), rule=each(between(0.01, 20.0))
+    )
+    handover_distance: float = param(
+        unit="m", default=0.002, rule=gt(0.0),
+        doc="hand over to path following once the move is done and the wrist is this close to the path",
+    )
+    settle_timeout: float = param(
+        unit="s", default=1.0, rule=gt(0.0), doc="hand over anyway this long after the move's reference ended"
+    )
+
+
+@dataclass(frozen=True)
 class TransportConfig:
     """The link to the firmware: serial (COBS frames) or CAN (any python-can interface)."""
 
@@ -230,6 +258,7 @@ class RuntimeSections:
     hold: HoldConfig = param(default=HoldConfig())
     jog: JogConfig = param(default=JogConfig())
     stop: StopConfig = param(default=StopConfig())
+    approach: ApproachConfig = param(default=ApproachConfig())
     transport: TransportConfig = param(default=TransportConfig())
     socket: SocketConfig = param(default=SocketConfig())
     state_dir: str = param(default="/var/lib/cpmctl", rule=nonempty, doc="flight-recorder dumps and telemetry")

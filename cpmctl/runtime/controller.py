@@ -93,6 +93,9 @@ class Controller(ModeActions):
         self.run: PreparedRun | None = None
         self.speed_ref = 0.0  # eta_2^2ref now [m/s] (ramps in STOPPING)
         self.stop_ramp_done_at = math.inf
+        self.approach = None  # ApproachPhase while PATH / STOPPING approaches the path (.approach)
+        self.last_approach: dict | None = None
+        self.approach_qd_servo = np.zeros(4)  # q'_ref plus the acceleration feedforward, for the servo
         self.zero_diag = np.zeros(CL.DIAG_LEN)
         self.diag = self.zero_diag  # the diagnostics of this cycle's law (zeros outside the path modes)
         self.flags = 0
@@ -292,6 +295,9 @@ class Controller(ModeActions):
             self.jog.step(self.est.q, self.q_ref, self.qd_ref, dt)
             self._servo(dt)
             return
+        if self.approach is not None:  # PATH / STOPPING, still approaching: joint servo on the move
+            self._approach_cycle(now, dt)
+            return
         # PATH, TRAJECTORY, STOPPING: the run's kernel
         run = self.run
         assert run is not None
@@ -343,8 +349,9 @@ class Controller(ModeActions):
                     f"timeout {self.rt.stop.timeout:g} s"
                 self._enter_hold(f"controlled stop done ({why})", now)
 
-    def _servo(self, dt: float) -> None:
-        flags = joint_servo_k(self.est.q, self.est.qd, self.q_ref, self.qd_ref, dt, self.P, self.H,
+    def _servo(self, dt: float, qd_ref=None) -> None:
+        flags = joint_servo_k(self.est.q, self.est.qd, self.q_ref, self.qd_ref if qd_ref is None else qd_ref, dt,
+                              self.P, self.H,
                               self.servo_state, self.servo_work, self.u)
         if flags & SERVO_SATURATED:
             self._count_saturation()
@@ -379,6 +386,9 @@ class Controller(ModeActions):
             "speed_mm_s": float(diag[CL.D_ETA + 1]) * 1e3 if on_path else None,
             "speed_ref_mm_s": self.speed_ref * 1e3 if on_path else None,
             "path": None if shown is None else shown.path,
+            "phase": ("approach" if self.approach is not None else "follow") if run is not None else None,
+            "approach": None if self.approach is None else self.approach.describe(self.now),
+            "last_approach": self.last_approach,
             "controller": None if shown is None else shown.controller,
             "arc_m": float(diag[CL.D_ETA]) if on_path else None,
             "xi": [float(x) for x in diag[CL.D_XI : CL.D_XI + 6]],

@@ -6,6 +6,9 @@ supervisor, jog, servo arrays, firmware session and flight recorder):
 * entering an active mode from rest queues ENABLE; estop, disable and immediate faults queue
   DISABLE with 0 V (sent in the same cycle, before the voltage command); reset queues CLEAR_FAULT;
 * HOLD holds the measured pose (bumpless after a path law) or, after JOG, the jog's reference;
+* a path start farther than ``approach.capture_distance`` from the path begins with the approach
+  phase (:mod:`.approach`): the joint servo moves the arm to the nearest path point at bounded
+  speeds, then the path law takes over; a stop during it slows the move down to HOLD;
 * a fault latches FAULT with its code and reason, triggers the flight recorder, and either zeroes
   the output at once or, for the controlled-stop faults, holds the pose for
   ``safety.controlled_stop_time`` first (:mod:`.supervisor` lists which).
@@ -13,17 +16,21 @@ supervisor, jog, servo arrays, firmware session and flight recorder):
 
 from __future__ import annotations
 
+import logging
 import math
 
+from cpmctl.control.approach import ApproachError
 from cpmctl.control.layout import F_ZERO_OUTPUT
+from cpmctl.runtime.approach import ApproachPhase, path_distance, wrist_point
 from cpmctl.runtime.commands import Command, PreparedRun
 from cpmctl.runtime.estimator import S_RAW
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode
-from cpmctl.runtime.servo import bumpless_integral_k
+from cpmctl.runtime.servo import H_KD, bumpless_integral_k
 from cpmctl.runtime.supervisor import FaultCode, FaultRecord
 from firmware_protocol import CommandCode
 
 MAX_FAULTS_KEPT = 8  # faults listed while FAULT latches (the first one is the cause)
+log = logging.getLogger("cpmctl.modes")
 
 
 class ModeActions:
@@ -56,6 +63,10 @@ class ModeActions:
             self._enter_hold(f"hold command (from {mode.name})", now, from_ref=mode == Mode.JOG)
             return self._ok()
         if name == "stop":
+            if mode == Mode.PATH and self.approach is not None:
+                self._go(Mode.STOPPING, f"stop command during the approach: slowing the move to rest in "
+                         f"{self.approach.stop_time:.2f} s", now)
+                return self._ok()
             if mode in (Mode.PATH, Mode.TRAJECTORY):
                 self._go(Mode.STOPPING, f"stop command: ramping {self.speed_ref * 1e3:.0f} mm/s to 0 at "
                          f"{self.rt.stop.deceleration:g} m/s^2", now)
@@ -96,6 +107,7 @@ class ModeActions:
         if old == Mode.JOG and new != Mode.JOG:
             self.jog.end()
         if new not in ON_PATH:
+            self.approach = None
             self.diag = self.zero_diag
             if new != Mode.FAULT and self.run is not None:
                 self.last_run = self.run  # for the transversal error shown while holding
@@ -121,13 +133,61 @@ class ModeActions:
     def _start(self, run: PreparedRun | None, now: float) -> dict:
         assert run is not None
         new = Mode.TRAJECTORY if run.controller == "pid" else Mode.PATH
+        approach = None
+        if new == Mode.PATH and self.est.started:
+            distance = path_distance(wrist_point(self.est.q, self.P), run.holder.path)
+            if distance >= self.rt.approach.capture_distance:
+                try:
+                    approach = ApproachPhase(self.rt.approach, self.est.q.copy(), run.holder.path, self.P,
+                                             self.control.elbow_sign,
+                                             self.control.controllers.singularity.centre_tolerance, now)
+                except ApproachError as err:
+                    return self._refuse(f"start: cannot approach {run.path}: {err}")
+                outside = self.sup.outside(approach.q_target)
+                if outside:
+                    return self._refuse(f"start: cannot approach {run.path}: at its nearest point the {outside}")
         self.run = run
         self.speed_ref = run.speed
         self.stop_ramp_done_at = math.inf
         self.sup.start_path(now)
         self.diag = run.holder.diag
-        self._go(new, f"start: {run.controller} on {run.path} at {run.speed * 1e3:.0f} mm/s", now)
+        how = "" if approach is None else (
+            f", approaching from {approach.start_distance * 1e3:.0f} mm in {approach.duration:.2f} s first")
+        self._go(new, f"start: {run.controller} on {run.path} at {run.speed * 1e3:.0f} mm/s{how}", now)
+        if approach is not None:
+            if self.modes.last.old == Mode.DISABLED:
+                self.servo_state[:] = 0.0  # (from HOLD the servo keeps its integral: bumpless)
+            self.approach = approach
         return self._ok()
+
+    # --- the approach phase of PATH (see .approach) ------------------------------------------------
+    def _approach_cycle(self, now: float, dt: float) -> None:
+        """PATH or STOPPING while approaching: the servo tracks the move; hand over or stop at its end."""
+        ap = self.approach
+        stopping = self.modes.mode == Mode.STOPPING
+        if stopping:
+            ap.slow_down(dt)
+        done = ap.step(self.est.q, dt, now, self.q_ref, self.qd_ref)
+        self.run.holder.step(self.est.q, self.est.qd, 0.0)  # dt = 0: the transversal error, for status only
+        # The servo's a = kp e + kd (q'_ref + ff - q') + ki int e: ff = q''_ref / kd adds exactly the
+        # acceleration feedforward q''_ref of computed torque (M q''_ref) without a second servo kernel.
+        ff = self.approach_qd_servo
+        ff[:] = self.qd_ref + ap.qdd_ref / self.H[H_KD : H_KD + 4]
+        self._servo(dt, ff)
+        if stopping and ap.rate == 0.0:
+            self._enter_hold("controlled stop during the approach done", now, from_ref=True)
+        elif done and not stopping:
+            self._hand_over(now)
+
+    def _hand_over(self, now: float) -> None:
+        """The move has ended on the path: path following starts afresh from here, as a start there would."""
+        ap = self.approach
+        self.approach = None
+        self.last_approach = {**ap.describe(now), "handover_distance_mm": ap.distance * 1e3, "handed_over_at": now}
+        self.run.holder.reset()
+        self.sup.start_path(now)
+        log.info("approach done after %.2f s (wrist %.2f mm from its target): path following", now - ap.started,
+                 ap.distance * 1e3)
 
     def _jog(self, cmd: Command, now: float) -> dict:
         mode = self.modes.mode

@@ -1,0 +1,102 @@
+"""The approach phase of PATH: the joint servo tracks the planned move to the path, then the
+path law takes over (bumpless: the arm is at rest on the path, the law starts afresh there).
+
+    start (PATH)                   wrist farther than approach.capture_distance from the path
+      -> phase "approach"          q_ref, q'_ref from cpmctl.control.approach (exposed on the
+                                   controller as q_ref / qd_ref, like HOLD and JOG), joint servo
+                                   with the reference's acceleration as feedforward
+      -> phase "follow"            once the move's reference has ended and the wrist is within
+                                   approach.handover_distance of the path (or settle_timeout later)
+    stop during the approach       the move's time scale ramps to 0 over the move's blend time
+                                   (deceleration within about the planned acceleration), then HOLD
+    estop / faults                 as in PATH (the phase ends with the mode)
+
+The planning here only gathers the inputs (pose, path, config); the math is in
+:mod:`cpmctl.control.approach`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cpmctl.config.runtime import ApproachConfig
+from cpmctl.control.approach import (
+    PL_T,
+    PL_TA,
+    nearest_circle_point,
+    plan_move,
+    reference_k,
+    target_pose,
+)
+from cpmctl.model.kinematics import wrist_output_k
+
+MIN_STOP_S = 0.1  # s: the shortest ramp of the time scale in a stop during the approach
+
+
+def wrist_point(q: np.ndarray, P: np.ndarray) -> np.ndarray:
+    y = np.zeros(4)
+    wrist_output_k(np.ascontiguousarray(q, dtype=float), P, y)
+    return y
+
+
+def path_distance(y: np.ndarray, path) -> float:
+    """Euclidean distance [m] of the wrist point y (3,) to the circle."""
+    Y = np.asarray(path.frame, dtype=float)
+    local = Y @ (np.asarray(y, float)[:3] - np.asarray(path.centre, float))
+    return math.hypot(math.hypot(local[0], local[1]) - path.radius, local[2])
+
+
+class ApproachPhase:
+    """One planned approach: advance its time, give the servo its reference, say when it is done."""
+
+    def __init__(self, cfg: ApproachConfig, q0: np.ndarray, path, P: np.ndarray, elbow_sign: float,
+                 axis_tolerance: float, now: float):
+        self.cfg = cfg
+        self.P = P
+        y0 = wrist_point(q0, P)
+        self.start_distance = path_distance(y0, path)
+        self.y_target = nearest_circle_point(y0[:3], path.centre, path.frame, path.radius, axis_tolerance)
+        self.q_target = target_pose(self.y_target, path.psi, P, elbow_sign)
+        self.plan = plan_move(q0, self.q_target, P, cfg.max_joint_velocity, cfg.max_joint_acceleration,
+                              cfg.max_wrist_speed)
+        self.duration = float(self.plan[PL_T])
+        self.stop_time = max(MIN_STOP_S, float(self.plan[PL_TA]))
+        self.started = now
+        self.tau = 0.0  # s, time along the move (advances at `rate`)
+        self.rate = 1.0  # 1 while moving, ramps to 0 in a stop
+        self.rate_dot = 0.0  # [1/s]
+        self.qdd_ref = np.zeros(4)  # the reference's acceleration [rad/s^2] (servo feedforward)
+        self.ended_at = math.inf  # when the move's reference ended
+        self.path = path
+        self.distance = self.start_distance  # wrist to the path [m], once the move has ended
+        self._y = np.zeros(4)
+
+    def slow_down(self, dt: float) -> None:
+        """One cycle of a stop: the time scale ramps to 0 over ``stop_time``."""
+        self.rate = max(0.0, self.rate - dt / self.stop_time)
+        self.rate_dot = -1.0 / self.stop_time if self.rate > 0.0 else 0.0
+
+    def step(self, q: np.ndarray, dt: float, now: float, q_ref: np.ndarray, qd_ref: np.ndarray) -> bool:
+        """Advance and write q_ref, q'_ref; True when path following should take over."""
+        self.tau += self.rate * dt
+        reference_k(self.plan, self.tau, self.rate, self.rate_dot, q_ref, qd_ref, self.qdd_ref)
+        if self.tau < self.duration:
+            return False
+        if self.ended_at == math.inf:
+            self.ended_at = now
+        wrist_output_k(q, self.P, self._y)
+        self.distance = path_distance(self._y, self.path)
+        return self.distance < self.cfg.handover_distance or now - self.ended_at >= self.cfg.settle_timeout
+
+    def describe(self, now: float) -> dict:
+        return {
+            "start_distance_mm": self.start_distance * 1e3,
+            "target_mm": [float(v) * 1e3 for v in self.y_target],
+            "target_q": [float(v) for v in self.q_target],
+            "duration_s": self.duration,
+            "elapsed_s": now - self.started,
+            "progress": min(1.0, self.tau / self.duration),
+            "stopping": self.rate < 1.0,
+        }
