@@ -1,6 +1,6 @@
 """`cpmctl experiment NAME`: reproduce the paper's experiments through the real pipeline.
 
-    cpmctl experiment robust-vs-state-feedback|path-vs-trajectory|robustness-sweep
+    cpmctl experiment robust-vs-state-feedback|path-vs-trajectory|robustness-sweep|approach
           [--emulator-config FILE] [--config FILE] [--duration S] [--json] [--plot DIR]
           [--transport virtual|serial|slcan] [--samples N] [--seed N]
 
@@ -59,6 +59,16 @@ def run(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise CommandError(f"--samples must be >= 1, got {args.samples}")
     progress = not args.quiet
+    if args.name == "approach":
+        from cpmctl.experiments.approach import print_table, run_approach_experiment
+
+        out = run_approach_experiment(args.config, args.emulator_config, args.duration, args.transport, progress)
+        if args.json:
+            json.dump(out, sys.stdout)
+            sys.stdout.write("\n")
+        else:
+            print_table(out)
+        return 0
     if args.name == "robustness-sweep":
         out = run_sweep(
             args.config,

@@ -101,6 +101,8 @@ def run_once(
     cfg = with_start(emu_cfg, start_pose(control, exp))
     if exp.deviation_limit_m is not None:
         rt = dataclasses.replace(rt, safety=dataclasses.replace(rt.safety, deviation_limit=exp.deviation_limit_m))
+    if exp.capture_distance_m is not None:
+        rt = dataclasses.replace(rt, approach=dataclasses.replace(rt.approach, capture_distance=exp.capture_distance_m))
     if transport in ("serial", "slcan"):
         from cpmctl.experiments.remote import RemoteEmulator
 

@@ -30,6 +30,9 @@ class Experiment:
     # A wider path-deviation bound than controller.yaml's, for BOTH runs, where a run is meant to
     # leave the path (the PID cutting across); the daemon would otherwise stop it, rightly.
     deviation_limit_m: float | None = None
+    # approach.capture_distance for BOTH runs, where the run is meant to start the path law itself
+    # from far off (the approach governor would first move the arm onto the path).
+    capture_distance_m: float | None = None
 
 
 EXPERIMENTS = {
@@ -58,6 +61,8 @@ EXPERIMENTS = {
         start_theta_rad=3.141592653589793,
         start_normal_m=0.03,
         deviation_limit_m=0.25,
+        # Figs. 4-6 show the path law converging from a 67 mm initial error on purpose: capture it.
+        capture_distance_m=0.1,
     ),
 }
 
@@ -67,4 +72,4 @@ SWEEP_RANGE = 0.40  # every plant parameter within +-40 % of nominal
 SWEEP_FRICTION = (0.5, 2.0)  # friction scaled by a factor in this range
 
 # Every experiment `cpmctl experiment NAME` knows.
-NAMES = (*EXPERIMENTS, "robustness-sweep")
+NAMES = (*EXPERIMENTS, "robustness-sweep", "approach")

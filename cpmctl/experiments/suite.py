@@ -50,6 +50,7 @@ def run_paper_experiment(
         "emulator_config": emulator_cfg,
         "controller_config": controller_cfg,
         "supervisor_overrides": {} if exp.deviation_limit_m is None else {"deviation_limit_m": exp.deviation_limit_m},
+        "approach_overrides": {} if exp.capture_distance_m is None else {"capture_distance_m": exp.capture_distance_m},
     }
     if plot_dir:
         from cpmctl.experiments.plots import plot_runs
