@@ -53,6 +53,8 @@ def test_no_kernel_compiles_after_warm_up(repo):
             {"cmd": "stop"},  # STOPPING -> HOLD: the bumpless hand-over
             {"cmd": "start", "path": "paper-fig3", "controller": "state-feedback"},
             {"cmd": "hold"},
+            {"cmd": "start", "path": "paper-fig4", "controller": "robust"},  # far: the approach governor
+            {"cmd": "stop"},  # the approach slowed to HOLD
             {"cmd": "start", "path": "paper-fig4", "controller": "pid", "trajectory_start": 0.0},
             {"cmd": "estop"},
             {"cmd": "reset"},

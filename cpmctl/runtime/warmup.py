@@ -9,7 +9,9 @@ import numpy as np
 
 from cpmctl.config.runtime import EstimatorConfig, HoldConfig, JogConfig
 from cpmctl.control import layout as CL
+from cpmctl.control.approach import plan_move, reference_k
 from cpmctl.control.runner import PathFollower, PidTracker
+from cpmctl.model.kinematics import inverse_kinematics_k, wrist_output_k
 from cpmctl.model.layout import MOT_R, mot_index
 from cpmctl.runtime.estimator import S_LEN, estimate_k, pack_estimator
 from cpmctl.runtime.jog import JW_LEN, advance_reference_k, cartesian_joint_rates_k
@@ -36,6 +38,11 @@ def warm_up(control) -> float:
                             np.zeros(4))
     advance_reference_k(q, q.copy(), np.zeros(4), 1e-3, model.joint_limits[:, 0].copy(),
                         model.joint_limits[:, 1].copy(), 0.05, True)
+    plan = plan_move(q, q + 0.01, P, (0.5,) * 4, (1.0,) * 4, 0.15)  # the approach governor's kernels
+    reference_k(plan, 0.01, 1.0, 0.0, q.copy(), np.zeros(4), np.zeros(4))
+    y = np.zeros(4)
+    wrist_output_k(q, P, y)
+    inverse_kinematics_k(y, P, float(control.elbow_sign), np.zeros(4))
     diag = np.zeros(CL.DIAG_LEN)
     for name in control.paths:
         path = control.paths[name]
