@@ -140,16 +140,18 @@ stop:                          # controlled stop (cpmctl stop, SIGTERM)
 approach:                      # approach governor (docs/approach.md): a path start with the wrist
                                # farther than capture_distance from the path first moves the arm in
                                # joint space to the nearest path point, then path following takes over
-  capture_distance: 0.025      # m: closer than this, follow at once. The Fig. 3 start (22 mm off) is
-                               # inside: measured there 0.72 rad/s peak joint speed, 227 mm/s wrist,
-                               # 109 saturated cycles; from the rest pose to Fig. 4 (640 mm) without
-                               # the governor: 2.64 rad/s at the waist, 591 saturated cycles
+  capture_distance: 0.005      # m: closer than this, the path law starts at once. Its own transient
+                               # (stiff K + K0, the speed PI to 100 mm/s) peaks, in lock-step, at
+                               # 112-129 mm/s of wrist speed from 5 mm off, 162-202 from 10 mm and
+                               # 227 mm/s with 109 saturated cycles from the Fig. 3 start (22 mm);
+                               # from the rest pose to Fig. 4 (640 mm): 2.64 rad/s at the waist
   max_wrist_speed: 0.15        # m/s of the wrist point, planned (tracking adds a few %)
   max_joint_velocity: [0.5, 0.5, 0.5, 0.5]        # rad/s: 1/6 of the waist plausibility bound
                                # (3 rad/s); an actuator moves |dl/dq| <= ~0.075 m/rad, so 0.5 rad/s
                                # is <= ~0.04 m/s of extension, 1/6 of its 0.25 m/s bound
   max_joint_acceleration: [1.0, 1.0, 1.0, 1.0]    # rad/s^2: 0.5 rad/s reached in ~0.8 s of blend
   handover_distance: 0.002     # m: path following takes over once the wrist is this close to the path
+                               # (< capture_distance: the law then starts as from a near start)
   settle_timeout: 1.0          # s: ... or this long after the move's reference ended
 
 transport:                     # overridable: cpmctl daemon --transport --port --can-interface --can-channel

@@ -64,6 +64,9 @@ def test_sections_are_optional(tmp_path, base):
         ("socket", "path", "relative.sock", "socket.path: must be a filesystem path"),
         ("hold", "natural_frequency", [15.0, 15.0, 15.0], "hold.natural_frequency: must have shape 4"),
         ("estimator", "velocity_cutoff_hz", -1.0, "estimator.velocity_cutoff_hz: must be > 0, got -1"),
+        ("approach", "max_joint_speed", 0.5, "approach.max_joint_speed: unknown key 'max_joint_speed'"),
+        ("approach", "max_joint_velocity", [0.5, 0.5, 2.0, 0.5], "max_joint_velocity: element 2: must be in [0.01, 1]"),
+        ("approach", "handover_distance", 0.01, "approach.handover_distance: must be below capture_distance"),
     ],
 )
 def test_bad_values_name_the_key_path_and_the_rule(tmp_path, base, section, key, value, text):

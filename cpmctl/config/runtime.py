@@ -184,7 +184,7 @@ class ApproachConfig:
     nearest path point (bounded speeds), then hands over to path following (docs/approach.md)."""
 
     capture_distance: float = param(
-        unit="m", default=0.025, rule=gt(0.0),
+        unit="m", default=0.005, rule=gt(0.0),
         doc="a start with the wrist closer than this to the path follows it at once (no approach)",
     )
     max_wrist_speed: float = param(
@@ -204,6 +204,11 @@ class ApproachConfig:
     settle_timeout: float = param(
         unit="s", default=1.0, rule=gt(0.0), doc="hand over anyway this long after the move's reference ended"
     )
+
+    def _check(self, err: Err) -> None:
+        if not self.handover_distance < self.capture_distance:
+            err("handover_distance", f"must be below capture_distance ({self.capture_distance:g} m), or a hand-over "
+                f"would leave the law a start it does not capture; got {self.handover_distance:g}")
 
 
 @dataclass(frozen=True)

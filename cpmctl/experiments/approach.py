@@ -175,15 +175,15 @@ def print_table(out: dict) -> None:
     runs = out["runs"]
     names = list(runs)
     print(f"experiment approach (from q = {out['start_q']})")
-    print(f"{'metric':26s}" + "".join(f"{n:>18s}" for n in names))
+    print(f"{'metric':26s}" + "".join(f"{n:>22s}" for n in names))
     for key in (*ROWS, "joint_speed_max_rad_s"):
         vals = [runs[n].get(key) for n in names]
         cells = []
         for v in vals:
             if isinstance(v, list):
-                cells.append(f"{' '.join(f'{x:.2f}' for x in v):>18s}")
+                cells.append(f"{' '.join(f'{x:.2f}' for x in v):>22s}")
             elif isinstance(v, float):
-                cells.append(f"{v:18.3f}")
+                cells.append(f"{v:22.3f}")
             else:
-                cells.append(f"{v!s:>18s}")
+                cells.append(f"{v!s:>22s}")
         print(f"{key:26s}" + "".join(cells))

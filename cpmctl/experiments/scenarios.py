@@ -31,7 +31,7 @@ class Experiment:
     # leave the path (the PID cutting across); the daemon would otherwise stop it, rightly.
     deviation_limit_m: float | None = None
     # approach.capture_distance for BOTH runs, where the run is meant to start the path law itself
-    # from far off (the approach governor would first move the arm onto the path).
+    # from an initial error (the approach governor would first move the arm onto the path).
     capture_distance_m: float | None = None
 
 
@@ -46,6 +46,8 @@ EXPERIMENTS = {
         start_radial_m=0.02,
         start_theta_rad=0.0,
         start_normal_m=0.01,
+        # Fig. 3 compares the two laws converging from a 22 mm initial error: capture it.
+        capture_distance_m=0.1,
     ),
     # Figs. 4-6: the horizontal circle, a large initial error: the wrist starts 60 mm outside the
     # cylinder and 30 mm above the plane at theta = pi. The trajectory tracker's time
