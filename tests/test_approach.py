@@ -205,3 +205,20 @@ def test_the_approach_experiment_cli_json_contract(repo):
     fig4 = out["runs"]["paper-fig4"]
     assert fig4["governed"] and fig4["approach_s"] is None and fig4["converge_s"] is None  # 2 s: still on its way
     assert not out["runs"]["paper-fig3"]["governed"]
+
+
+def test_status_lines_show_the_phase(control):
+    from cpmctl.cli.client_cmd import format_status
+
+    loop = {"rate_hz": 1000.0, "period_error_us_p99": 1.0, "exec_us_p99": 30.0, "missed_cycles": 0}
+    ctl, fw = _at_rest_pose(control)
+    ctl.request({"cmd": "start", "path": "paper-fig4"})
+    run(ctl, fw, 100)
+    text = format_status({**ctl.status(), "loop": loop})
+    assert "phase              approach: 2 % of 5.7 s, from 641 mm off" in text
+    ctl.request({"cmd": "stop"})
+    run(ctl, fw, 1)
+    assert "(stopping)" in format_status({**ctl.status(), "loop": loop})
+    ctl2, _ = _at_rest_pose(control)
+    ctl2.request({"cmd": "start", "path": "paper-fig3"})
+    assert "phase              follow" in format_status({**ctl2.status(), "loop": loop})

@@ -175,6 +175,12 @@ def format_status(s: dict) -> str:
     lines = []
     run = f" ({s['controller']} on {s['path']})" if s.get("path") else ""
     lines.append(f"mode               {s['mode']}{run}")
+    ap = s.get("approach")
+    if ap:  # the approach phase of PATH (docs/approach.md)
+        lines.append(f"phase              approach: {100 * ap['progress']:.0f} % of {ap['duration_s']:.1f} s, from "
+                     f"{ap['start_distance_mm']:.0f} mm off{' (stopping)' if ap['stopping'] else ''}")
+    elif s.get("phase"):
+        lines.append(f"phase              {s['phase']}")
     faults = s.get("faults") or []
     listed = "; ".join(f"{f['code']}: {f['reason']}" for f in faults)
     lines.append("faults             " + (listed or "none"))
