@@ -152,7 +152,8 @@ approach:                      # approach governor (docs/approach.md): a path st
   max_joint_acceleration: [1.0, 1.0, 1.0, 1.0]    # rad/s^2: 0.5 rad/s reached in ~0.8 s of blend
   handover_distance: 0.002     # m: path following takes over once the wrist is this close to the path
                                # (< capture_distance: the law then starts as from a near start)
-  settle_timeout: 1.0          # s: ... or this long after the move's reference ended
+  settle_timeout: 1.0          # s: ... or this long after the move's reference ended if within
+                               # capture_distance; farther is an APPROACH_TIMEOUT fault (controlled stop)
 
 transport:                     # overridable: cpmctl daemon --transport --port --can-interface --can-channel
   kind: serial                 # serial | can

@@ -222,3 +222,17 @@ def test_status_lines_show_the_phase(control):
     ctl2, _ = _at_rest_pose(control)
     ctl2.request({"cmd": "start", "path": "paper-fig3"})
     assert "phase              follow" in format_status({**ctl2.status(), "loop": loop})
+
+
+def test_an_arm_that_never_gets_there_is_an_approach_timeout_not_a_far_hand_over(control):
+    ctl, fw = _at_rest_pose(control)  # the double's arm never moves: the move "ends" 641 mm off
+    ctl.request({"cmd": "start", "path": "paper-fig4"})
+    T = ctl.approach.duration
+    run(ctl, fw, int((T + ctl.rt.approach.settle_timeout) / 1e-3) - 5)
+    assert ctl.modes.mode == Mode.PATH and ctl.approach is not None  # waiting for the arm
+    run(ctl, fw, 10)
+    assert ctl.modes.mode == Mode.FAULT and ctl.approach is None
+    f = ctl.faults[0]
+    assert f.code.name == "APPROACH_TIMEOUT" and "640.6 mm from the path" in f.reason and f.controlled_stop
+    run(ctl, fw, int(ctl.rt.safety.controlled_stop_time / 1e-3) + 2)
+    assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]

@@ -202,7 +202,8 @@ class ApproachConfig:
         doc="hand over to path following once the move is done and the wrist is this close to the path",
     )
     settle_timeout: float = param(
-        unit="s", default=1.0, rule=gt(0.0), doc="hand over anyway this long after the move's reference ended"
+        unit="s", default=1.0, rule=gt(0.0),
+        doc="this long after the move's reference ended, hand over if within capture_distance, else APPROACH_TIMEOUT",
     )
 
     def _check(self, err: Err) -> None:

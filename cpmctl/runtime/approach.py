@@ -6,7 +6,10 @@ path law takes over (bumpless: the arm is at rest on the path, the law starts af
                                    controller as q_ref / qd_ref, like HOLD and JOG), joint servo
                                    with the reference's acceleration as feedforward
       -> phase "follow"            once the move's reference has ended and the wrist is within
-                                   approach.handover_distance of the path (or settle_timeout later)
+                                   approach.handover_distance of the path; settle_timeout later,
+                                   within capture_distance is still handed over, farther is an
+                                   APPROACH_TIMEOUT fault (the arm did not get there: never hand
+                                   the path law a far start)
     stop during the approach       the move's time scale ramps to 0 over the move's blend time
                                    (deceleration within about the planned acceleration), then HOLD
     estop / faults                 as in PATH (the phase ends with the mode)
@@ -33,6 +36,7 @@ from cpmctl.control.approach import (
 from cpmctl.model.kinematics import wrist_output_k
 
 MIN_STOP_S = 0.1  # s: the shortest ramp of the time scale in a stop during the approach
+MOVING, HAND_OVER, FAILED = 0, 1, 2  # what ApproachPhase.step says
 
 
 def wrist_point(q: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -78,17 +82,26 @@ class ApproachPhase:
         self.rate = max(0.0, self.rate - dt / self.stop_time)
         self.rate_dot = -1.0 / self.stop_time if self.rate > 0.0 else 0.0
 
-    def step(self, q: np.ndarray, dt: float, now: float, q_ref: np.ndarray, qd_ref: np.ndarray) -> bool:
-        """Advance and write q_ref, q'_ref; True when path following should take over."""
+    def step(self, q: np.ndarray, dt: float, now: float, q_ref: np.ndarray, qd_ref: np.ndarray) -> int:
+        """Advance and write q_ref, q'_ref; MOVING, HAND_OVER (path following takes over) or FAILED."""
         self.tau += self.rate * dt
         reference_k(self.plan, self.tau, self.rate, self.rate_dot, q_ref, qd_ref, self.qdd_ref)
         if self.tau < self.duration:
-            return False
+            return MOVING
         if self.ended_at == math.inf:
             self.ended_at = now
         wrist_output_k(q, self.P, self._y)
         self.distance = path_distance(self._y, self.path)
-        return self.distance < self.cfg.handover_distance or now - self.ended_at >= self.cfg.settle_timeout
+        if self.distance < self.cfg.handover_distance:
+            return HAND_OVER
+        if now - self.ended_at < self.cfg.settle_timeout:
+            return MOVING
+        return HAND_OVER if self.distance < self.cfg.capture_distance else FAILED
+
+    def failure(self) -> str:
+        return (f"the approach ended {self.distance * 1e3:.1f} mm from the path, {self.cfg.settle_timeout:g} s after "
+                f"its {self.duration:.2f} s move (path following takes over within "
+                f"{self.cfg.capture_distance * 1e3:g} mm)")
 
     def describe(self, now: float) -> dict:
         return {

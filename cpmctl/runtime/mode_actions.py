@@ -21,7 +21,7 @@ import math
 
 from cpmctl.control.approach import ApproachError
 from cpmctl.control.layout import F_ZERO_OUTPUT
-from cpmctl.runtime.approach import ApproachPhase, path_distance, wrist_point
+from cpmctl.runtime.approach import FAILED, HAND_OVER, ApproachPhase, path_distance, wrist_point
 from cpmctl.runtime.commands import Command, PreparedRun
 from cpmctl.runtime.estimator import S_RAW
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode
@@ -167,7 +167,7 @@ class ModeActions:
         stopping = self.modes.mode == Mode.STOPPING
         if stopping:
             ap.slow_down(dt)
-        done = ap.step(self.est.q, dt, now, self.q_ref, self.qd_ref)
+        result = ap.step(self.est.q, dt, now, self.q_ref, self.qd_ref)
         self.run.holder.step(self.est.q, self.est.qd, 0.0)  # dt = 0: the transversal error, for status only
         # The servo's a = kp e + kd (q'_ref + ff - q') + ki int e: ff = q''_ref / kd adds exactly the
         # acceleration feedforward q''_ref of computed torque (M q''_ref) without a second servo kernel.
@@ -176,7 +176,9 @@ class ModeActions:
         self._servo(dt, ff)
         if stopping and ap.rate == 0.0:
             self._enter_hold("controlled stop during the approach done", now, from_ref=True)
-        elif done and not stopping:
+        elif result == FAILED:
+            self._fault(FaultCode.APPROACH_TIMEOUT, ap.failure(), now)  # a controlled stop: the servo holds
+        elif result == HAND_OVER and not stopping:
             self._hand_over(now)
 
     def _hand_over(self, now: float) -> None:
