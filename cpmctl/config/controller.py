@@ -2,7 +2,7 @@
 
 Sections: ``model`` (the robot model file, relative to this one), ``paths`` and
 ``controllers`` (:mod:`cpmctl.config.control`); the daemon's ``loop``, ``estimator``, ``safety``,
-``hold``, ``jog``, ``stop``, ``transport``, ``socket``, ``state_dir``, ``telemetry`` and
+``hold``, ``jog``, ``stop``, ``approach``, ``transport``, ``socket``, ``state_dir``, ``telemetry`` and
 ``recorder`` (:mod:`cpmctl.config.runtime`, all with defaults).
 """
 
