@@ -236,3 +236,20 @@ def test_an_arm_that_never_gets_there_is_an_approach_timeout_not_a_far_hand_over
     assert f.code.name == "APPROACH_TIMEOUT" and "640.6 mm from the path" in f.reason and f.controlled_stop
     run(ctl, fw, int(ctl.rt.safety.controlled_stop_time / 1e-3) + 2)
     assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]
+
+
+def test_the_metrics_of_a_known_decay():
+    """dist = 0.1 exp(-t) m stays under 1 mm from t = ln 100; 1 s later it is 0.1 exp(-ln 100 - 1)."""
+    from cpmctl.experiments.approach import approach_metrics
+
+    t = np.arange(0.0, 10.0, 1e-3)
+    dist = 0.1 * np.exp(-t)
+    qd = np.outer(np.sin(t), [0.1, -0.2, 0.3, -0.4])
+    ws = np.where(t < 2.0, 0.15, 0.1)
+    m = approach_metrics(t, dist, qd, ws, handover_index=1500)
+    assert abs(m["converge_s"] - math.log(100.0)) < 1e-3
+    assert abs(m["transversal_max_mm"] - 100.0 * math.exp(-math.log(100.0) - 1.0)) < 1e-3
+    assert np.allclose(m["joint_speed_max_rad_s"], [0.1, 0.2, 0.3, 0.4], rtol=1e-6)
+    assert m["wrist_speed_max_mm_s"] == pytest.approx(150.0) and m["approach_s"] == pytest.approx(1.5)
+    never = approach_metrics(t, np.full_like(t, 0.002), qd, ws, None)
+    assert never["converge_s"] is None and never["transversal_max_mm"] is None
