@@ -253,3 +253,46 @@ def test_the_metrics_of_a_known_decay():
     assert m["wrist_speed_max_mm_s"] == pytest.approx(150.0) and m["approach_s"] == pytest.approx(1.5)
     never = approach_metrics(t, np.full_like(t, 0.002), qd, ws, None)
     assert never["converge_s"] is None and never["transversal_max_mm"] is None
+
+
+def test_a_far_pid_start_approaches_its_trajectory_start_first(control):
+    ctl, fw = _at_rest_pose(control)
+    assert ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "pid", "trajectory_start": 0.0})["ok"]
+    p = control.path("paper-fig4")
+    sigma0 = np.asarray(p.centre) + p.radius * np.asarray(p.frame)[0]  # sigma(0) of (17)
+    assert ctl.modes.mode == Mode.TRAJECTORY and ctl.status()["phase"] == "approach"
+    assert np.allclose(ctl.approach.y_target, sigma0, atol=1e-12) and ctl.approach.arc0 == 0.0
+    ctl2, _ = _at_rest_pose(control)  # without trajectory_start: the nearest point, like PATH
+    ctl2.request({"cmd": "start", "path": "paper-fig4", "controller": "pid"})
+    y0 = np.zeros(4)
+    wrist_output_k(REST, control.model.P, y0)
+    assert np.allclose(ctl2.approach.y_target, nearest_circle_point(y0[:3], p.centre, p.frame, p.radius, 1e-3))
+
+
+def test_a_pid_trajectory_starts_where_and_when_the_approach_hands_over(repo, control):
+    """Lock-step against the emulator: the PID reference starts at sigma(0) at the hand-over."""
+    from cpmctl.config.controller import load_controller
+    from cpmctl.config.emulator import load_emulator
+    from cpmctl.config.runtime import runtime_sections
+    from cpmctl.control import layout as CL
+    from cpmctl.emulator.inprocess import InProcessEmulator
+
+    rt = runtime_sections(load_controller(str(repo / "config" / "controller.yaml")))
+    emu = InProcessEmulator(load_emulator(str(repo / "config" / "emulator.yaml")))
+    try:
+        ctl = Controller(control, rt, emu.host_link)
+        ctl.handshake()
+        assert ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "pid", "trajectory_start": 0.0})["ok"]
+        qd_max = np.zeros(4)
+        while ctl.approach is not None and ctl.now < 10.0:
+            ctl.cycle(ctl.now + ctl.period)
+            emu.service()
+            qd_max = np.maximum(qd_max, np.abs(emu.qd))
+        assert ctl.approach is None and ctl.modes.mode == Mode.TRAJECTORY and not ctl.faults
+        assert ctl.last_approach["handover_distance_mm"] < ctl.rt.approach.handover_distance * 1e3
+        assert np.all(qd_max <= 0.5)
+        ctl.cycle(ctl.now + ctl.period)
+        emu.service()
+        assert abs(ctl.run.holder.state[CL.PS_ARC_REF] - ctl.speed_ref * ctl.period) < 1e-9  # one step from 0
+    finally:
+        emu.close()

@@ -35,6 +35,10 @@ class Experiment:
     capture_distance_m: float | None = None
 
 
+# approach.capture_distance of the paper's experiments: farther than any start of theirs, so that
+# each law starts from its initial error as the paper has it (no approach governor).
+DIRECT_START_M = 1.0
+
 EXPERIMENTS = {
     # Fig. 3: the vertical circle, the same K for both runs; only the robust terms differ.
     "robust-vs-state-feedback": Experiment(
@@ -47,7 +51,7 @@ EXPERIMENTS = {
         start_theta_rad=0.0,
         start_normal_m=0.01,
         # Fig. 3 compares the two laws converging from a 22 mm initial error: capture it.
-        capture_distance_m=0.1,
+        capture_distance_m=DIRECT_START_M,
     ),
     # Figs. 4-6: the horizontal circle, a large initial error: the wrist starts 60 mm outside the
     # cylinder and 30 mm above the plane at theta = pi. The trajectory tracker's time
@@ -63,8 +67,9 @@ EXPERIMENTS = {
         start_theta_rad=3.141592653589793,
         start_normal_m=0.03,
         deviation_limit_m=0.25,
-        # Figs. 4-6 show the path law converging from a 67 mm initial error on purpose: capture it.
-        capture_distance_m=0.1,
+        # Figs. 4-6 show path following converging from a 67 mm initial error and the PID tracker
+        # starting its trajectory at sigma(0), ~0.27 m away, on purpose: both start their laws directly.
+        capture_distance_m=DIRECT_START_M,
     ),
 }
 

@@ -1,7 +1,8 @@
 """The approach phase of PATH: the joint servo tracks the planned move to the path, then the
 path law takes over (bumpless: the arm is at rest on the path, the law starts afresh there).
 
-    start (PATH)                   wrist farther than approach.capture_distance from the path
+    start (PATH or TRAJECTORY)     wrist farther than approach.capture_distance from the path (or,
+                                   for a PID start with trajectory_start, from sigma(trajectory_start))
       -> phase "approach"          q_ref, q'_ref from cpmctl.control.approach (exposed on the
                                    controller as q_ref / qd_ref, like HOLD and JOG), joint servo
                                    with the reference's acceleration as feedforward
@@ -34,6 +35,7 @@ from cpmctl.control.approach import (
     target_pose,
 )
 from cpmctl.model.kinematics import wrist_output_k
+from cpmctl.paths.kernels import path_point_k
 
 MIN_STOP_S = 0.1  # s: the shortest ramp of the time scale in a stop during the approach
 MOVING, HAND_OVER, FAILED = 0, 1, 2  # what ApproachPhase.step says
@@ -43,6 +45,19 @@ def wrist_point(q: np.ndarray, P: np.ndarray) -> np.ndarray:
     y = np.zeros(4)
     wrist_output_k(np.ascontiguousarray(q, dtype=float), P, y)
     return y
+
+
+def approach_target(q0: np.ndarray, path, P: np.ndarray, axis_tolerance: float, arc0: float | None = None):
+    """(y0, y*, distance): the wrist point at q0, where the approach goes, and how far that is [m].
+    y* is the nearest circle point, or sigma(arc0) when a trajectory must start there."""
+    y0 = wrist_point(q0, P)
+    if arc0 is None:
+        y_star = nearest_circle_point(y0[:3], path.centre, path.frame, path.radius, axis_tolerance)
+    else:
+        sig = np.zeros(4)
+        path_point_k(int(path.kind), np.ascontiguousarray(path.params()), float(arc0), sig, np.zeros(4))
+        y_star = sig[:3].copy()
+    return y0, y_star, float(np.linalg.norm(y0[:3] - y_star))
 
 
 def path_distance(y: np.ndarray, path) -> float:
@@ -56,12 +71,15 @@ class ApproachPhase:
     """One planned approach: advance its time, give the servo its reference, say when it is done."""
 
     def __init__(self, cfg: ApproachConfig, q0: np.ndarray, path, P: np.ndarray, elbow_sign: float,
-                 axis_tolerance: float, now: float):
+                 y_target: np.ndarray, to_point: bool, now: float):
+        """``to_point``: hand over within handover_distance of y_target (a trajectory's first point),
+        not of the path."""
         self.cfg = cfg
         self.P = P
-        y0 = wrist_point(q0, P)
-        self.start_distance = path_distance(y0, path)
-        self.y_target = nearest_circle_point(y0[:3], path.centre, path.frame, path.radius, axis_tolerance)
+        self.to_point = to_point
+        self.arc0: float | None = None  # a PID trajectory's start arc, restored at the hand-over
+        self.y_target = np.asarray(y_target, dtype=float)
+        self.start_distance = float(np.linalg.norm(wrist_point(q0, P)[:3] - self.y_target))
         self.q_target = target_pose(self.y_target, path.psi, P, elbow_sign)
         self.plan = plan_move(q0, self.q_target, P, cfg.max_joint_velocity, cfg.max_joint_acceleration,
                               cfg.max_wrist_speed)
@@ -91,7 +109,8 @@ class ApproachPhase:
         if self.ended_at == math.inf:
             self.ended_at = now
         wrist_output_k(q, self.P, self._y)
-        self.distance = path_distance(self._y, self.path)
+        self.distance = float(np.linalg.norm(self._y[:3] - self.y_target)) if self.to_point else \
+            path_distance(self._y, self.path)
         if self.distance < self.cfg.handover_distance:
             return HAND_OVER
         if now - self.ended_at < self.cfg.settle_timeout:
@@ -99,7 +118,8 @@ class ApproachPhase:
         return HAND_OVER if self.distance < self.cfg.capture_distance else FAILED
 
     def failure(self) -> str:
-        return (f"the approach ended {self.distance * 1e3:.1f} mm from the path, {self.cfg.settle_timeout:g} s after "
+        return (f"the approach ended {self.distance * 1e3:.1f} mm from "
+                f"{'its target' if self.to_point else 'the path'}, {self.cfg.settle_timeout:g} s after "
                 f"its {self.duration:.2f} s move (path following takes over within "
                 f"{self.cfg.capture_distance * 1e3:g} mm)")
 

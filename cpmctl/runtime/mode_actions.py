@@ -6,9 +6,10 @@ supervisor, jog, servo arrays, firmware session and flight recorder):
 * entering an active mode from rest queues ENABLE; estop, disable and immediate faults queue
   DISABLE with 0 V (sent in the same cycle, before the voltage command); reset queues CLEAR_FAULT;
 * HOLD holds the measured pose (bumpless after a path law) or, after JOG, the jog's reference;
-* a path start farther than ``approach.capture_distance`` from the path begins with the approach
-  phase (:mod:`.approach`): the joint servo moves the arm to the nearest path point at bounded
-  speeds, then the path law takes over; a stop during it slows the move down to HOLD;
+* a start farther than ``approach.capture_distance`` from the path (a PID start with
+  ``trajectory_start``: from that point) begins with the approach phase (:mod:`.approach`): the
+  joint servo moves the arm there at bounded speeds, then the run's law takes over; a stop during
+  it slows the move down to HOLD;
 * a fault latches FAULT with its code and reason, triggers the flight recorder, and either zeroes
   the output at once or, for the controlled-stop faults, holds the pose for
   ``safety.controlled_stop_time`` first (:mod:`.supervisor` lists which).
@@ -20,8 +21,8 @@ import logging
 import math
 
 from cpmctl.control.approach import ApproachError
-from cpmctl.control.layout import F_ZERO_OUTPUT
-from cpmctl.runtime.approach import FAILED, HAND_OVER, ApproachPhase, path_distance, wrist_point
+from cpmctl.control.layout import F_ZERO_OUTPUT, PS_ARC_REF, PS_REF_STARTED
+from cpmctl.runtime.approach import FAILED, HAND_OVER, ApproachPhase, approach_target
 from cpmctl.runtime.commands import Command, PreparedRun
 from cpmctl.runtime.estimator import S_RAW
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode
@@ -63,7 +64,7 @@ class ModeActions:
             self._enter_hold(f"hold command (from {mode.name})", now, from_ref=mode == Mode.JOG)
             return self._ok()
         if name == "stop":
-            if mode == Mode.PATH and self.approach is not None:
+            if mode in (Mode.PATH, Mode.TRAJECTORY) and self.approach is not None:
                 self._go(Mode.STOPPING, f"stop command during the approach: slowing the move to rest in "
                          f"{self.approach.stop_time:.2f} s", now)
                 return self._ok()
@@ -134,18 +135,23 @@ class ModeActions:
         assert run is not None
         new = Mode.TRAJECTORY if run.controller == "pid" else Mode.PATH
         approach = None
-        if new == Mode.PATH and self.est.started:
-            distance = path_distance(wrist_point(self.est.q, self.P), run.holder.path)
+        holder = run.holder
+        # a PID trajectory told where to start (PidTracker.start_at) must start there
+        arc0 = float(holder.state[PS_ARC_REF]) if new == Mode.TRAJECTORY and holder.state[PS_REF_STARTED] else None
+        if self.est.started:
+            _, y_star, distance = approach_target(self.est.q, holder.path, self.P,
+                                                  self.control.controllers.singularity.centre_tolerance, arc0)
             if distance >= self.rt.approach.capture_distance:
+                where = "its nearest point" if arc0 is None else f"sigma({arc0:g} m)"
                 try:
-                    approach = ApproachPhase(self.rt.approach, self.est.q.copy(), run.holder.path, self.P,
-                                             self.control.elbow_sign,
-                                             self.control.controllers.singularity.centre_tolerance, now)
+                    approach = ApproachPhase(self.rt.approach, self.est.q.copy(), holder.path, self.P,
+                                             self.control.elbow_sign, y_star, arc0 is not None, now)
                 except ApproachError as err:
                     return self._refuse(f"start: cannot approach {run.path}: {err}")
                 outside = self.sup.outside(approach.q_target)
                 if outside:
-                    return self._refuse(f"start: cannot approach {run.path}: at its nearest point the {outside}")
+                    return self._refuse(f"start: cannot approach {run.path}: at {where} the {outside}")
+                approach.arc0 = arc0
         self.run = run
         self.speed_ref = run.speed
         self.stop_ramp_done_at = math.inf
@@ -160,9 +166,9 @@ class ModeActions:
             self.approach = approach
         return self._ok()
 
-    # --- the approach phase of PATH (see .approach) ------------------------------------------------
+    # --- the approach phase of PATH / TRAJECTORY (see .approach) --------------------------------------
     def _approach_cycle(self, now: float, dt: float) -> None:
-        """PATH or STOPPING while approaching: the servo tracks the move; hand over or stop at its end."""
+        """PATH, TRAJECTORY or STOPPING while approaching: the servo tracks the move; hand over or stop."""
         ap = self.approach
         stopping = self.modes.mode == Mode.STOPPING
         if stopping:
@@ -182,14 +188,17 @@ class ModeActions:
             self._hand_over(now)
 
     def _hand_over(self, now: float) -> None:
-        """The move has ended on the path: path following starts afresh from here, as a start there would."""
+        """The move has ended on the path: the law starts afresh from here, as a start there would
+        (a PID trajectory from its trajectory_start, its time running from now)."""
         ap = self.approach
         self.approach = None
         self.last_approach = {**ap.describe(now), "handover_distance_mm": ap.distance * 1e3, "handed_over_at": now}
         self.run.holder.reset()
+        if ap.arc0 is not None:
+            self.run.holder.start_at(ap.arc0)
         self.sup.start_path(now)
-        log.info("approach done after %.2f s (wrist %.2f mm from its target): path following", now - ap.started,
-                 ap.distance * 1e3)
+        log.info("approach done after %.2f s (wrist %.2f mm from its target): %s", now - ap.started,
+                 ap.distance * 1e3, self.modes.mode.name)
 
     def _jog(self, cmd: Command, now: float) -> dict:
         mode = self.modes.mode

@@ -13,6 +13,7 @@ from cpmctl.control.approach import plan_move, reference_k
 from cpmctl.control.runner import PathFollower, PidTracker
 from cpmctl.model.kinematics import inverse_kinematics_k, wrist_output_k
 from cpmctl.model.layout import MOT_R, mot_index
+from cpmctl.paths.kernels import path_point_k
 from cpmctl.runtime.estimator import S_LEN, estimate_k, pack_estimator
 from cpmctl.runtime.jog import JW_LEN, advance_reference_k, cartesian_joint_rates_k
 from cpmctl.runtime.record import new_record
@@ -43,6 +44,9 @@ def warm_up(control) -> float:
     y = np.zeros(4)
     wrist_output_k(q, P, y)
     inverse_kinematics_k(y, P, float(control.elbow_sign), np.zeros(4))
+    for name in control.paths:  # a PID trajectory's first point
+        path = control.paths[name]
+        path_point_k(int(path.kind), np.ascontiguousarray(path.params()), 0.0, np.zeros(4), np.zeros(4))
     diag = np.zeros(CL.DIAG_LEN)
     for name in control.paths:
         path = control.paths[name]
