@@ -93,7 +93,7 @@ class Controller(ModeActions):
         self.run: PreparedRun | None = None
         self.speed_ref = 0.0  # eta_2^2ref now [m/s] (ramps in STOPPING)
         self.stop_ramp_done_at = math.inf
-        self.approach = None  # ApproachPhase while PATH / STOPPING approaches the path (.approach)
+        self.approach = None  # ApproachPhase while PATH / TRAJECTORY / STOPPING approach the path (.approach)
         self.last_approach: dict | None = None
         self.approach_qd_servo = np.zeros(4)  # q'_ref plus the acceleration feedforward, for the servo
         self.zero_diag = np.zeros(CL.DIAG_LEN)
@@ -295,7 +295,7 @@ class Controller(ModeActions):
             self.jog.step(self.est.q, self.q_ref, self.qd_ref, dt)
             self._servo(dt)
             return
-        if self.approach is not None:  # PATH / STOPPING, still approaching: joint servo on the move
+        if self.approach is not None:  # PATH / TRAJECTORY / STOPPING, approaching: joint servo on the move
             self._approach_cycle(now, dt)
             return
         # PATH, TRAJECTORY, STOPPING: the run's kernel
@@ -351,8 +351,7 @@ class Controller(ModeActions):
 
     def _servo(self, dt: float, qd_ref=None) -> None:
         flags = joint_servo_k(self.est.q, self.est.qd, self.q_ref, self.qd_ref if qd_ref is None else qd_ref, dt,
-                              self.P, self.H,
-                              self.servo_state, self.servo_work, self.u)
+                              self.P, self.H, self.servo_state, self.servo_work, self.u)
         if flags & SERVO_SATURATED:
             self._count_saturation()
         if flags & SERVO_NONFINITE:
@@ -386,7 +385,7 @@ class Controller(ModeActions):
             "speed_mm_s": float(diag[CL.D_ETA + 1]) * 1e3 if on_path else None,
             "speed_ref_mm_s": self.speed_ref * 1e3 if on_path else None,
             "path": None if shown is None else shown.path,
-            "phase": ("approach" if self.approach is not None else "follow") if run is not None else None,
+            "phase": ("approach" if self.approach is not None else "follow") if mode in ON_PATH else None,
             "approach": None if self.approach is None else self.approach.describe(self.now),
             "last_approach": self.last_approach,
             "controller": None if shown is None else shown.controller,
