@@ -30,7 +30,14 @@ class Experiment:
     # A wider path-deviation bound than controller.yaml's, for BOTH runs, where a run is meant to
     # leave the path (the PID cutting across); the daemon would otherwise stop it, rightly.
     deviation_limit_m: float | None = None
+    # approach.capture_distance for BOTH runs, where the run is meant to start the path law itself
+    # from an initial error (the approach governor would first move the arm onto the path).
+    capture_distance_m: float | None = None
 
+
+# approach.capture_distance of the paper's experiments: farther than any start of theirs, so that
+# each law starts from its initial error as the paper has it (no approach governor).
+DIRECT_START_M = 1.0
 
 EXPERIMENTS = {
     # Fig. 3: the vertical circle, the same K for both runs; only the robust terms differ.
@@ -43,6 +50,8 @@ EXPERIMENTS = {
         start_radial_m=0.02,
         start_theta_rad=0.0,
         start_normal_m=0.01,
+        # Fig. 3 compares the two laws converging from a 22 mm initial error: capture it.
+        capture_distance_m=DIRECT_START_M,
     ),
     # Figs. 4-6: the horizontal circle, a large initial error: the wrist starts 60 mm outside the
     # cylinder and 30 mm above the plane at theta = pi. The trajectory tracker's time
@@ -58,6 +67,9 @@ EXPERIMENTS = {
         start_theta_rad=3.141592653589793,
         start_normal_m=0.03,
         deviation_limit_m=0.25,
+        # Figs. 4-6 show path following converging from a 67 mm initial error and the PID tracker
+        # starting its trajectory at sigma(0), ~0.27 m away, on purpose: both start their laws directly.
+        capture_distance_m=DIRECT_START_M,
     ),
 }
 
@@ -67,4 +79,4 @@ SWEEP_RANGE = 0.40  # every plant parameter within +-40 % of nominal
 SWEEP_FRICTION = (0.5, 2.0)  # friction scaled by a factor in this range
 
 # Every experiment `cpmctl experiment NAME` knows.
-NAMES = (*EXPERIMENTS, "robustness-sweep")
+NAMES = (*EXPERIMENTS, "robustness-sweep", "approach")
