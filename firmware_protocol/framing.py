@@ -16,6 +16,10 @@ damaged, counts why, and goes on with the next.
 
 from __future__ import annotations
 
+import binascii
+
+from cobs import cobs as _cobs
+
 from .errors import FramingError
 from .frame import MAX_CAN_ID, MAX_DATA_LENGTH, Frame
 
@@ -27,74 +31,26 @@ MAX_RAW = 2 + MAX_DATA_LENGTH + 2
 MAX_ENCODED = MAX_RAW + 1  # COBS adds one byte per 254
 
 
-def _crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ CRC_POLY) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-_CRC_TABLE = _crc_table()
-
-
 def crc16_ccitt(data: bytes, crc: int = CRC_INIT) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF); check value of b"123456789" is 0x29B1."""
-    table = _CRC_TABLE
-    for b in data:
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ b]
-    return crc
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF); check value of b"123456789" is 0x29B1.
+
+    The standard library's ``binascii.crc_hqx`` is exactly this CRC (poly 0x1021, MSB first, no
+    reflection, no final xor) given the initial value, and runs in C."""
+    return binascii.crc_hqx(data, crc)
 
 
 def cobs_encode(data: bytes) -> bytes:
-    """Consistent-overhead byte stuffing: the result contains no 0x00."""
-    out = bytearray(b"\x00")
-    code_at = 0
-    code = 1
-    n = len(data)
-    for i, b in enumerate(data):
-        if b:
-            out.append(b)
-            code += 1
-            if code == 0xFF:  # a full block of 254 non-zero bytes
-                out[code_at] = code
-                if i + 1 < n:
-                    code_at = len(out)
-                    out.append(0)
-                    code = 1
-                else:
-                    return bytes(out)
-        else:
-            out[code_at] = code
-            code_at = len(out)
-            out.append(0)
-            code = 1
-    out[code_at] = code
-    return bytes(out)
+    """Consistent-overhead byte stuffing (Cheshire and Baker 1999): the result contains no 0x00.
+    The ``cobs`` package's C implementation; delimiters are not included."""
+    return _cobs.encode(data)
 
 
 def cobs_decode(encoded: bytes) -> bytes:
     """Undo :func:`cobs_encode`. Raises :class:`FramingError` (kind ``cobs``) if malformed."""
-    out = bytearray()
-    i = 0
-    n = len(encoded)
-    while i < n:
-        code = encoded[i]
-        if code == 0:
-            raise FramingError("cobs", f"0x00 inside the frame at byte {i}")
-        end = i + code
-        if end > n:
-            raise FramingError("cobs", f"code {code} at byte {i} runs past the end ({n} bytes)")
-        block = encoded[i + 1:end]
-        if 0 in block:
-            raise FramingError("cobs", f"0x00 inside the block starting at byte {i}")
-        out += block
-        i = end
-        if code != 0xFF and i < n:
-            out.append(0)
-    return bytes(out)
+    try:
+        return _cobs.decode(encoded)
+    except _cobs.DecodeError as err:
+        raise FramingError("cobs", str(err)) from None
 
 
 def encode_serial_frame(frame: Frame) -> bytes:
