@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 
+from cpmctl import __version__
 from cpmctl.errors import CommandError, ConfigError, CpmError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -44,6 +45,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="cpmctl", description="Robust TFL path-following controller for the CPM arm")
     parser.add_argument("--socket", metavar="PATH", help="control socket of the daemon or the emulator")
+    parser.add_argument("--version", action="version", version=f"cpmctl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     seen = set()
     for mod_name in dict.fromkeys(COMMANDS.values()):

@@ -11,24 +11,25 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import time
 
-from cpmctl.ipc import JsonLineClient, request
+from cpmctl.client import Client, CommandInvalid, CommandRefused, default_socket, dumps
 
-DEFAULT_SOCKET = "/run/cpmctl/control.sock"
-RENEW_EVERY = 0.05  # s: jog --for renews its lease this often (the lease is 0.2 s)
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
 def socket_path(args: argparse.Namespace) -> str:
-    return args.socket or os.environ.get("CPMCTL_SOCKET") or DEFAULT_SOCKET
+    return args.socket or default_socket()
+
+
+def _json_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the daemon's reply as one JSON object")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("status", help="show the daemon's (or the emulator's) status")
-    p.add_argument("--json", action="store_true", help="print the status as one JSON object")
+    p.add_argument("--json", action="store_true",
+                   help="print the status as one JSON object (one a line with --watch)")
     p.add_argument("--watch", action="store_true", help="repeat until interrupted")
     p.add_argument("--interval", type=_positive, default=0.5, metavar="S", help="--watch period (default 0.5 s)")
     p.set_defaults(run=run_status)
@@ -38,6 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", choices=("robust", "state-feedback", "pid"), default="robust",
                    help="robust TFL (27), plain state feedback, or PID trajectory tracking")
     p.add_argument("--speed", type=_finite, metavar="MM_S", help="speed along the path in mm/s (default from config)")
+    _json_flag(p)
     p.set_defaults(run=run_start)
 
     for name, text in (
@@ -47,6 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         ("hold", "joint position hold at the current pose (enables the drives)"),
     ):
         p = sub.add_parser(name, help=text)
+        _json_flag(p)
         p.set_defaults(run=run_simple, command_name=name)
 
     p = sub.add_parser(
@@ -61,6 +64,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--velocity", type=_finite, required=True, metavar="V",
                    help="rad/s for --joint, mm/s for --axis")
     p.add_argument("--for", dest="duration", type=_positive, metavar="SECONDS", help="keep jogging this long")
+    _json_flag(p)
     p.set_defaults(run=run_jog)
 
 
@@ -82,85 +86,56 @@ def _positive(text: str) -> float:
 
 
 # --- replies ------------------------------------------------------------------------------------
-def _result(reply: dict) -> int:
-    if reply.get("ok"):
-        mode = reply.get("mode")
-        if mode:
-            print(f"ok: mode {mode}")
-        return EXIT_OK
-    text = reply.get("error", "the daemon refused the command")
-    print(f"cpmctl: error: {text}", file=sys.stderr)
-    return EXIT_USAGE if reply.get("kind") == "invalid" else EXIT_FAILED
+def _command(args: argparse.Namespace, call) -> int:
+    """Run ``call(client)``; print ``ok: mode X`` (or the JSON reply); map refusals to exit codes."""
+    try:
+        with Client(socket_path(args)) as client:
+            reply = call(client)
+    except CommandRefused as err:
+        return _refused(args, err)
+    if args.json:
+        print(dumps(reply))
+    elif reply.get("mode"):
+        print(f"ok: mode {reply['mode']}")
+    return EXIT_OK
+
+
+def _refused(args: argparse.Namespace, err: CommandRefused) -> int:
+    if args.json:
+        print(dumps(err.reply))
+    print(f"cpmctl: error: {err}", file=sys.stderr)
+    return EXIT_USAGE if isinstance(err, CommandInvalid) else EXIT_FAILED
 
 
 def run_simple(args: argparse.Namespace) -> int:
-    return _result(request(socket_path(args), {"cmd": args.command_name}))
+    return _command(args, lambda c: getattr(c, args.command_name)())
 
 
 def run_start(args: argparse.Namespace) -> int:
-    req: dict = {"cmd": "start", "controller": args.controller}
-    if args.path is not None:
-        req["path"] = args.path
-    if args.speed is not None:
-        req["speed"] = args.speed * 1e-3  # mm/s -> m/s
-    return _result(request(socket_path(args), req))
+    speed = None if args.speed is None else args.speed * 1e-3  # mm/s -> m/s
+    return _command(args, lambda c: c.start(path=args.path, controller=args.controller, speed=speed))
 
 
 def run_jog(args: argparse.Namespace) -> int:
-    req: dict = {"cmd": "jog", "velocity": args.velocity}
-    if args.joint is not None:
-        req["joint"] = args.joint
-    else:
-        req["axis"] = args.axis
-        req["velocity"] = args.velocity * 1e-3  # mm/s -> m/s
-    path = socket_path(args)
-    if args.duration is None:
-        return _result(request(path, req))
-    with JsonLineClient(path) as client:
-        reply = client.request(req)
-        if not reply.get("ok"):
-            return _result(reply)
-        t_end = time.monotonic() + args.duration
-        next_renew = time.monotonic() + RENEW_EVERY
-        try:
-            while time.monotonic() < t_end:
-                time.sleep(max(0.0, min(next_renew, t_end) - time.monotonic()))
-                if time.monotonic() >= t_end:
-                    break
-                reply = client.request(req)
-                next_renew += RENEW_EVERY
-                if not reply.get("ok"):
-                    return _result(reply)
-        finally:
-            reply = client.request({"cmd": "jog", "stop": True})
-    return _result(reply)
+    # --axis velocities are given in mm/s; the wire is m/s
+    velocity = args.velocity if args.joint is not None else args.velocity * 1e-3
+    return _command(args, lambda c: c.jog(joint=args.joint, axis=args.axis, velocity=velocity,
+                                          duration=args.duration))
 
 
 # --- status ---------------------------------------------------------------------------------------
 def run_status(args: argparse.Namespace) -> int:
-    path = socket_path(args)
-    if not args.watch:
-        return _show(request(path, {"cmd": "status"}), args.json)
     try:
-        with JsonLineClient(path) as client:
-            while True:
-                code = _show(client.request({"cmd": "status"}), args.json)
-                if code != EXIT_OK:
-                    return code
+        with Client(socket_path(args)) as client:
+            statuses = client.watch(args.interval) if args.watch else iter([client.status()])
+            for body in statuses:
+                print(dumps(body) if args.json else format_status(body))
                 sys.stdout.flush()
-                time.sleep(args.interval)
+    except CommandRefused as err:
+        return _refused(args, err)
     except KeyboardInterrupt:
-        return EXIT_OK
-
-
-def _show(reply: dict, as_json: bool) -> int:
-    if not reply.get("ok", False):
-        return _result(reply)
-    body = {k: v for k, v in reply.items() if k != "ok"}
-    if as_json:
-        print(json.dumps(body, separators=(",", ":")))
-    else:
-        print(format_status(body))
+        if not args.watch:
+            raise
     return EXIT_OK
 
 
