@@ -8,8 +8,8 @@ object per line, ``{"ok": true, ...}`` or ``{"ok": false, "kind": "invalid" | "r
 >>> with Client("/tmp/cpm.sock") as c:                        # doctest: +SKIP
 ...     c.start(path="paper-fig3", controller="robust", speed=0.1)   # m/s
 ...     print(c.status()["mode"])
+...     c.stop()                                               # ramps to 0, HOLD
 ...     c.jog(joint=1, velocity=0.1, duration=2.0)             # rad/s, lease renewed for 2 s
-...     c.stop()
 
 Errors (all :class:`cpmctl.errors.CpmError`):
 

@@ -32,6 +32,7 @@ COMMANDS = {
     "jog": "client_cmd",
     "recorder": "recorder_cmd",
     "experiment": "experiment_cmd",
+    "init": "init_cmd",
 }
 
 

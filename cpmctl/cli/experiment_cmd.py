@@ -25,15 +25,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("name", choices=NAMES, metavar="NAME", help=" | ".join(NAMES))
     p.add_argument(
         "--emulator-config",
-        default="config/emulator.yaml",
         metavar="FILE",
-        help="the true plant (default: config/emulator.yaml)",
+        help="the true plant (default: ./config/emulator.yaml, else the shipped one)",
     )
     p.add_argument(
         "--config",
-        default="config/controller.yaml",
         metavar="FILE",
-        help="controller config (default: config/controller.yaml)",
+        help="controller config (default: ./config/controller.yaml, else the shipped one)",
     )
     p.add_argument("--duration", type=float, metavar="S", help="seconds per run (default: the experiment's)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout, nothing else")
@@ -58,6 +56,10 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--duration must be > 0 s, got {args.duration:g}")
     if args.samples < 1:
         raise CommandError(f"--samples must be >= 1, got {args.samples}")
+    from cpmctl.config.shipped import default_config
+
+    args.config = args.config or default_config("controller.yaml")
+    args.emulator_config = args.emulator_config or default_config("emulator.yaml")
     progress = not args.quiet
     if args.name == "robustness-sweep":
         out = run_sweep(
