@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -28,9 +27,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cpmctl.runtime.daemon import Daemon, Overrides
+    from cpmctl.runtime.logsetup import setup_logging
 
-    logging.basicConfig(stream=sys.stderr, level=getattr(logging, args.log_level.upper()),
-                        format="%(levelname)s %(name)s: %(message)s")
+    logs = setup_logging(getattr(logging, args.log_level.upper()))  # journald-aware, off the loop thread
     ov = Overrides(transport=args.transport, port=args.port, can_interface=args.can_interface,
                    can_channel=args.can_channel, socket=args.daemon_socket or args.socket, state_dir=args.state_dir)
-    return Daemon(args.config, ov).run()
+    try:
+        return Daemon(args.config, ov).run()
+    finally:
+        logs.close()

@@ -83,9 +83,9 @@ class ModeActions:
         return {"ok": False, "error": text, "kind": "refused", "mode": self.modes.mode.name}
 
     # --- mode changes ------------------------------------------------------------------------------
-    def _go(self, new: Mode, reason: str, now: float) -> None:
+    def _go(self, new: Mode, reason: str, now: float, fault: str | None = None) -> None:
         old = self.modes.mode
-        self.modes.transition(new, reason, now)
+        self.modes.transition(new, reason, now, fault)
         if old not in ACTIVE and new in ACTIVE:
             self.fw.command(CommandCode.ENABLE)
             self.enabled_at = now
@@ -200,7 +200,7 @@ class ModeActions:
                 self.fault_zeroed = True
             return
         previous = self.modes.mode
-        self._go(Mode.FAULT, f"{code.name}: {reason}", now)
+        self._go(Mode.FAULT, f"{code.name}: {reason}", now, fault=code.name)
         if rec.controlled_stop and previous in ACTIVE:
             self._servo_takes_over(previous)
             self.fault_zero_at = now + self.rt.safety.controlled_stop_time

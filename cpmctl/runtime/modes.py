@@ -76,8 +76,9 @@ class ModeMachine:
     def can(self, new: Mode) -> bool:
         return new in ALLOWED[self.mode]
 
-    def transition(self, new: Mode, reason: str, now: float) -> Transition:
-        """Go to ``new``; raises CommandError naming both modes when the table forbids it."""
+    def transition(self, new: Mode, reason: str, now: float, fault: str | None = None) -> Transition:
+        """Go to ``new``; raises CommandError naming both modes when the table forbids it.
+        ``fault``: the fault code's name when ``new`` is FAULT (the journal's FAULT= field)."""
         if new not in ALLOWED[self.mode]:
             raise CommandError(f"cannot go from {self.mode.name} to {new.name} ({reason})")
         tr = Transition(now, self.mode, new, reason)
@@ -85,8 +86,14 @@ class ModeMachine:
         self.since = now
         self.history.append(tr)
         self.count += 1
-        level = logging.WARNING if new in (Mode.FAULT, Mode.DISABLED) and tr.old in ACTIVE else logging.INFO
-        log.log(level, "mode %s -> %s: %s", tr.old.name, new.name, reason)
+        if new == Mode.FAULT:
+            level = logging.ERROR  # journald priority 3
+        elif new == Mode.DISABLED and tr.old in ACTIVE:
+            level = logging.WARNING
+        else:
+            level = logging.INFO
+        log.log(level, "mode %s -> %s: %s", tr.old.name, new.name, reason,
+                extra={"cpm_mode": new.name, "cpm_fault": fault})
         return tr
 
     @property
