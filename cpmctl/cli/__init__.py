@@ -33,6 +33,7 @@ COMMANDS = {
     "recorder": "recorder_cmd",
     "experiment": "experiment_cmd",
     "init": "init_cmd",
+    "foxglove": "foxglove_cmd",
 }
 
 
