@@ -15,8 +15,11 @@ from websockets.sync.client import connect
 SUBPROTOCOL = "foxglove.sdk.v1"  # foxglove-sdk >= 0.30 (earlier: foxglove.websocket.v1)
 
 
-def protobuf_decoder(schema_name: str, schema_b64: str):
-    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(schema_b64))
+def protobuf_decoder(schema_name: str, schema: str | bytes):
+    """A decoder of messages of ``schema_name`` from its FileDescriptorSet (raw, or base64 text as
+    the WebSocket protocol advertises it)."""
+    raw = base64.b64decode(schema) if isinstance(schema, str) else schema
+    fds = descriptor_pb2.FileDescriptorSet.FromString(raw)
     pool = descriptor_pool.DescriptorPool()
     for f in fds.file:
         pool.Add(f)

@@ -90,8 +90,9 @@ def test_mcap_reads_back_with_the_mcap_reader(tmp_path):
     with open(path, "rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
-        msgs = list(reader.iter_messages())
-    assert summary is not None and summary.statistics.message_count == 300  # the file was finished
+        msgs = list(reader.iter_messages(topics=["/cpm/cycle"]))
+    assert summary is not None  # the file was finished
+    assert _counts(summary)["/cpm/cycle"] == 300
     schema, channel, first = msgs[0]
     assert channel.topic == "/cpm/cycle" and channel.message_encoding == "json"
     assert schema.encoding == "jsonschema" and "q" in json.loads(schema.data)["properties"]
@@ -113,7 +114,11 @@ def test_killing_the_daemon_still_leaves_complete_files(tmp_path):
     w._fd = None
     assert w._proc.wait(timeout=30) == 0
     with open(tmp_path / "k.mcap", "rb") as fh:
-        assert make_reader(fh).get_summary().statistics.message_count == 50
+        assert _counts(make_reader(fh).get_summary())["/cpm/cycle"] == 50
+
+
+def _counts(summary) -> dict[str, int]:
+    return {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
 
 
 def test_writer_that_cannot_open_its_file_fails_start_clearly(tmp_path):

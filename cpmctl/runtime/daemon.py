@@ -145,7 +145,8 @@ class Daemon:
         paths = session_paths(tc.directory or os.path.join(rt.state_dir, "telemetry"), tc.formats)
         self.telemetry = TelemetryWriter(csv_path=paths.get("csv"), mcap_path=paths.get("mcap"),
                                          queue_size=tc.queue_size, decimation=tc.decimation,
-                                         epoch_offset_s=time.time() - time.monotonic()).start()
+                                         epoch_offset_s=time.time() - time.monotonic(),
+                                         config_path=self.config_path).start()
         self.ctl.telemetry = self.telemetry
         log.info("telemetry: %s", ", ".join(str(p) for p in paths.values()))
 

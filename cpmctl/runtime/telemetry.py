@@ -16,11 +16,13 @@ Files (either or both):
 
 * CSV with a header whose names carry the units (``t_s, ..., q1_rad, ..., u1_V``), the columns
   of :data:`cpmctl.runtime.record.COLUMNS`; open with numpy, pandas, a spreadsheet, PlotJuggler;
-* MCAP (needs the optional ``mcap`` package, ``pip install 'cpmctl[mcap]'``): one channel
-  ``/cpm/cycle`` with JSON messages and a JSON-Schema (:func:`cpmctl.runtime.record.json_schema`),
-  which Foxglove opens and plots (e.g. ``/cpm/cycle.q[1]``). Message log times are
-  ``(t + epoch_offset_s)`` in ns: pass ``epoch_offset_s = time.time() - time.monotonic()`` when
-  ``t`` is monotonic time, so the timeline shows wall-clock time.
+* MCAP (needs the optional ``foxglove-sdk`` package, ``pip install 'cpmctl[mcap]'``): every
+  record on ``/cpm/cycle`` (JSON, schema :func:`cpmctl.runtime.record.json_schema`) plus the
+  live bridge's channels (frames, scene, joint states, voltages, xi/eta, mode/fault log) and a
+  metadata record with the version and the configs, see :mod:`cpmctl.foxglove.mcap_records`:
+  Foxglove opens it with the shipped layout. Message log times are ``(t + epoch_offset_s)`` in
+  ns: pass ``epoch_offset_s = time.time() - time.monotonic()`` when ``t`` is monotonic time, so
+  the timeline shows wall-clock time.
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ import contextlib
 import datetime as dt
 import fcntl
 import importlib.util
-import json
 import os
 import select
 import signal
@@ -57,7 +58,7 @@ class TelemetryError(CpmError, OSError):
 
 
 def mcap_available() -> bool:
-    return importlib.util.find_spec("mcap") is not None
+    return importlib.util.find_spec("foxglove") is not None
 
 
 def parse_formats(formats: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
@@ -68,7 +69,8 @@ def parse_formats(formats: str | tuple[str, ...] | list[str]) -> tuple[str, ...]
     if bad or not out:
         raise TelemetryError(f"telemetry formats must be some of {', '.join(FORMATS)}, got {formats!r}")
     if "mcap" in out and not mcap_available():
-        raise TelemetryError("telemetry format 'mcap' needs the optional package mcap: pip install 'cpmctl[mcap]'")
+        raise TelemetryError("telemetry format 'mcap' needs the optional package foxglove-sdk: "
+                             "pip install 'cpmctl[mcap]'")
     return out
 
 
@@ -99,11 +101,13 @@ class TelemetryWriter:
         lossless: bool = False,
         epoch_offset_s: float = 0.0,
         topic: str = TOPIC,
+        config_path: str | os.PathLike | None = None,
     ):
         if csv_path is None and mcap_path is None:
             raise TelemetryError("telemetry: give csv_path and/or mcap_path")
         if mcap_path is not None and not mcap_available():
-            raise TelemetryError("telemetry: MCAP output needs the optional package mcap: pip install 'cpmctl[mcap]'")
+            raise TelemetryError("telemetry: MCAP output needs the optional package foxglove-sdk: "
+                                 "pip install 'cpmctl[mcap]'")
         if queue_size < 1 or decimation < 1:
             raise TelemetryError(f"telemetry: queue_size and decimation must be >= 1, got {queue_size}, {decimation}")
         self.csv_path = None if csv_path is None else Path(csv_path)
@@ -113,6 +117,7 @@ class TelemetryWriter:
         self.lossless = bool(lossless)
         self.epoch_offset_s = float(epoch_offset_s)
         self.topic = topic
+        self.config_path = None if config_path is None else str(config_path)  # MCAP: scene and metadata
         self.offered = 0  # records given to offer()
         self.queued = 0  # records written to the pipe
         self.dropped = 0  # records lost: queue full, or the writer gone
@@ -152,6 +157,8 @@ class TelemetryWriter:
             args += ["--csv", str(self.csv_path)]
         if self.mcap_path is not None:
             args += ["--mcap", str(self.mcap_path)]
+            if self.config_path is not None:
+                args += ["--config", self.config_path]
         try:
             self._proc = subprocess.Popen(args, pass_fds=(r, sw), stdin=subprocess.DEVNULL, close_fds=True)
         except OSError as err:
@@ -276,38 +283,24 @@ def _read_status(fd: int, timeout: float) -> str:
 class _Sinks:
     """The files: CSV text and/or an MCAP writer. Pure file I/O over record.py's formatting."""
 
-    def __init__(self, csv_path: str | None, mcap_path: str | None, epoch_offset_s: float, topic: str):
+    def __init__(self, csv_path: str | None, mcap_path: str | None, epoch_offset_s: float, topic: str,
+                 config: str | None = None):
         self._csv = None
-        self._mcap_fh = None
         self._mcap = None
         self.rows = 0
-        self._offset_ns = int(round(epoch_offset_s * 1e9))
         if csv_path:
             self._csv = open(csv_path, "w", encoding="ascii", newline="")  # noqa: SIM115 - closed in close()
             self._csv.write(rec.csv_header())
         if mcap_path:
-            from mcap.writer import CompressionType, Writer
+            from cpmctl.foxglove.mcap_records import McapRecordWriter
 
-            self._mcap_fh = open(mcap_path, "wb")  # noqa: SIM115
-            self._mcap = Writer(self._mcap_fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
-            self._mcap.start(profile="", library="cpmctl")
-            schema = self._mcap.register_schema("cpmctl.CycleRecord", "jsonschema", rec.json_schema_bytes())
-            self._channel = self._mcap.register_channel(topic, "json", schema)
+            self._mcap = McapRecordWriter(mcap_path, config, source="daemon telemetry", epoch_offset_s=epoch_offset_s)
 
     def write(self, rows: np.ndarray) -> None:
         if self._csv is not None:
             self._csv.write(rec.csv_rows(rows))
         if self._mcap is not None:
-            for row in rows:
-                stamp = max(0, int(round(row[rec.R_T] * 1e9)) + self._offset_ns)
-                data = json.dumps(rec.to_json_obj(row), separators=(",", ":")).encode()
-                self._mcap.add_message(
-                    self._channel,
-                    log_time=stamp,
-                    data=data,
-                    publish_time=stamp,
-                    sequence=int(row[rec.R_CYCLE]) & 0xFFFFFFFF,
-                )
+            self._mcap.write(rows)
         self.rows += rows.shape[0]
 
     def flush(self) -> None:
@@ -318,8 +311,7 @@ class _Sinks:
         if self._csv is not None:
             self._csv.close()
         if self._mcap is not None:
-            self._mcap.finish()
-            self._mcap_fh.close()
+            self._mcap.close()
 
 
 class _Stop(Exception):
@@ -339,13 +331,14 @@ def writer_main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mcap")
     ap.add_argument("--epoch-offset", type=float, default=0.0)
     ap.add_argument("--topic", default=TOPIC)
+    ap.add_argument("--config")
     a = ap.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the daemon, which closes the pipe
     signal.signal(signal.SIGTERM, _on_sigterm)
     _become_background()
     try:
-        sinks = _Sinks(a.csv, a.mcap, a.epoch_offset, a.topic)
-    except (OSError, ImportError) as err:
+        sinks = _Sinks(a.csv, a.mcap, a.epoch_offset, a.topic, a.config)
+    except (OSError, ImportError, CpmError) as err:
         os.write(a.status_fd, f"cannot open output: {err}\n".encode())
         return 2
     os.write(a.status_fd, b"ok\n")
