@@ -82,9 +82,9 @@ def test_mcap_has_the_bridge_channels_metadata_and_logs(tmp_path):
     assert m["config:controller.yaml"] == (REPO / "config" / "controller.yaml").read_text()
     assert m["config:cpm.yaml"] == (REPO / "config" / "cpm.yaml").read_text()
     logs = [decode(s, d) for _, s, d in msgs["/cpm/log"]]
-    assert [x.message for x in logs] == ["mode HOLD -> PATH: at cycle 500", "mode PATH -> FAULT: at cycle 800",
-                                         "fault PATH_DEVIATION (cycle 800)"]
-    assert [x.level for x in logs] == [2, 4, 4]  # foxglove LogLevel INFO, ERROR, ERROR
+    assert [x.message for x in logs] == ["mode HOLD at the first record", "mode HOLD -> PATH: at cycle 500",
+                                         "mode PATH -> FAULT: at cycle 800", "fault PATH_DEVIATION (cycle 800)"]
+    assert [x.level for x in logs] == [2, 2, 4, 4]  # foxglove LogLevel INFO, INFO, ERROR, ERROR
     # the frames put the wrist where h(q) does, in the file too
     from test_foxglove_bridge import wrist_from_transforms
 
@@ -96,3 +96,49 @@ def test_mcap_has_the_bridge_channels_metadata_and_logs(tmp_path):
     assert np.max(np.abs(wrist_from_transforms(tf.transforms) - y[:3])) < 1e-9
     plane = decode(*msgs["/cpm/path_plane"][0][1:])
     assert plane["path"] == "paper-fig3"
+
+
+@pytest.mark.slow
+def test_experiment_mcap_reads_back(tmp_path):
+    """`cpmctl experiment robust-vs-state-feedback --mcap F`, read back with the mcap package."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "exp.mcap"
+    p = subprocess.run([sys.executable, "-m", "cpmctl", "experiment", "robust-vs-state-feedback", "--duration", "3",
+                        "--mcap", str(out), "--json", "--quiet"], cwd=REPO, capture_output=True, text=True,
+                       timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    result = json.loads(p.stdout)
+    summary, meta, msgs = read_mcap(out)
+    topics = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+    assert topics == {**SCHEMAS, "/cpm/cycle": "cpmctl.CycleRecord"}
+    counts = {t: len(v) for t, v in msgs.items()}
+    n = sum(r["cycles"] for r in result["runs"].values())
+    assert counts["/cpm/cycle"] == n == 2 * 3000
+    m = meta["cpmctl"]
+    assert m["experiment"] == "robust-vs-state-feedback" and m["version"] == cpmctl.__version__
+    assert set(json.loads(m["runs"])) == {"robust", "state_feedback"}
+    assert "config:emulator.yaml" in m and "config:cpm.yaml" in m and "config:controller.yaml" in m
+    logs = [decode(s, d).message for _, s, d in msgs["/cpm/log"]]
+    assert "run robust starts" in logs and "run state_feedback starts" in logs
+    print("channels:", {t: (topics[t], counts.get(t)) for t in sorted(topics)})
+
+
+def test_a_flight_recorder_dump_exports_to_mcap(tmp_path, capsys):
+    from cpmctl.cli import main
+    from cpmctl.runtime import recorder
+
+    rows = records(300, np.array([0.1, 0.6, -1.0, 0.2]))
+    recorder.write_dump(tmp_path, "20260101T000000Z-path_deviation", rows, {"reason": "test", "code": "x"}, 5)
+    out = tmp_path / "dump.mcap"
+    assert main(["recorder", "--state-dir", str(tmp_path), "export", "latest", "--mcap", str(out),
+                 "--controller-config", CONFIG]) == 0
+    assert "300 records" in capsys.readouterr().err
+    summary, meta, msgs = read_mcap(out)
+    assert len(msgs["/cpm/cycle"]) == 300 and set(SCHEMAS) - {"/cpm/path_plane"} <= set(msgs)  # no path named
+    assert json.loads(meta["cpmctl"]["sidecar"])["reason"] == "test"
+    assert main(["recorder", "--state-dir", str(tmp_path), "export", "latest", "--mcap",
+                 str(tmp_path / "no" / "such" / "dir.mcap")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("cpmctl: error: ") and "Traceback" not in err

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from cpmctl.errors import CommandError
@@ -36,6 +37,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="seconds per run (default: the experiment's)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout, nothing else")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument("--mcap", metavar="FILE", help="write the runs' cycle records with the Foxglove channels "
+                   "and the configs to an MCAP file (needs foxglove-sdk; not for robustness-sweep)")
     p.add_argument(
         "--transport",
         choices=TRANSPORTS,
@@ -61,6 +64,16 @@ def run(args: argparse.Namespace) -> int:
     args.config = args.config or default_config("controller.yaml")
     args.emulator_config = args.emulator_config or default_config("emulator.yaml")
     progress = not args.quiet
+    if args.mcap:
+        from cpmctl.runtime.telemetry import mcap_available
+
+        if args.name == "robustness-sweep":
+            raise CommandError("--mcap: robustness-sweep has no single timeline; use it with "
+                               "robust-vs-state-feedback or path-vs-trajectory")
+        if not mcap_available():
+            raise CommandError("--mcap needs the optional package foxglove-sdk: pip install 'cpmctl[mcap]'")
+        if os.path.isdir(args.mcap):
+            raise CommandError(f"--mcap {args.mcap}: is a directory, give a file name")
     if args.name == "robustness-sweep":
         out = run_sweep(
             args.config,
@@ -74,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
         )
     else:
         out = run_paper_experiment(
-            args.name, args.config, args.emulator_config, args.duration, args.transport, args.plot, progress
+            args.name, args.config, args.emulator_config, args.duration, args.transport, args.plot, progress,
+            mcap_path=args.mcap,
         )
     if args.json:
         json.dump(out, sys.stdout)
@@ -118,3 +132,5 @@ def _table(out: dict) -> None:
             print(f"{key:26s}" + "".join(f"{v:18.3f}" if isinstance(v, float) else f"{v!s:>18s}" for v in vals))
     for f in out.get("figures", []):
         print(f"figure: {f}")
+    if "mcap" in out:
+        print(f"mcap: {out['mcap']['file']}")

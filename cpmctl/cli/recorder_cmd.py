@@ -44,9 +44,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     ls.add_argument("--json", action="store_true", help="one JSON object per dump, one per line")
     show = rsub.add_parser("show", help="print a dump's sidecar (reason, code, span, columns) as JSON")
     show.add_argument("dump", metavar="DUMP")
-    ex = rsub.add_parser("export", help="write a dump as CSV (header with units)")
+    ex = rsub.add_parser("export", help="write a dump as CSV (header with units) or MCAP (Foxglove channels)")
     ex.add_argument("dump", metavar="DUMP")
-    ex.add_argument("--csv", metavar="OUT", required=True, help="output file, or - for stdout")
+    fmt = ex.add_mutually_exclusive_group(required=True)
+    fmt.add_argument("--csv", metavar="OUT", help="output file, or - for stdout")
+    fmt.add_argument("--mcap", metavar="OUT", help="MCAP file with the live bridge's channels (needs foxglove-sdk)")
+    ex.add_argument("--controller-config", metavar="FILE",
+                    help="--mcap: controller.yaml for the arm's geometry and paths (default: ./config or shipped)")
     p.set_defaults(run=run)
 
 
@@ -60,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         _, meta = recorder.load_dump(path)
         print(json.dumps(meta, indent=1))
         return 0
+    if args.mcap:
+        return _export_mcap(path, args.mcap, args.controller_config or args.config)
     if args.csv == "-":
         recorder.export_csv(path, sys.stdout)
         return 0
@@ -69,6 +75,24 @@ def run(args: argparse.Namespace) -> int:
     except OSError as err:
         raise recorder.RecorderError(f"{args.csv}: cannot write: {err.strerror or err}") from None
     print(f"{args.csv}: {n} records from {path.stem}", file=sys.stderr)
+    return 0
+
+
+def _export_mcap(path, out: str, config: str | None) -> int:
+    from cpmctl.runtime.telemetry import mcap_available
+
+    if not mcap_available():
+        raise recorder.RecorderError("--mcap needs the optional package foxglove-sdk: pip install 'cpmctl[mcap]'")
+    from cpmctl.foxglove.mcap_records import McapRecordWriter
+
+    rows, meta = recorder.load_dump(path)
+    try:
+        with McapRecordWriter(out, config, source=f"flight-recorder dump {path.stem}",
+                              metadata={"dump": str(path), "sidecar": json.dumps(meta)}) as w:
+            w.write(rows)
+    except OSError as err:
+        raise recorder.RecorderError(f"{out}: cannot write: {err.strerror or err}") from None
+    print(f"{out}: {rows.shape[0]} records from {path.stem}", file=sys.stderr)
     return 0
 
 

@@ -95,9 +95,11 @@ def run_once(
     duration_s: float,
     transport: str = "virtual",
     progress: Progress | None = None,
+    telemetry=None,
 ) -> tuple[dict, RunTrace]:
     """One lock-step run. ``transport``: "virtual" (python-can virtual bus, in-process), "memory"
-    (in-process queues), or "serial" / "slcan" (the emulator in another process, on a pty)."""
+    (in-process queues), or "serial" / "slcan" (the emulator in another process, on a pty).
+    ``telemetry``: the Controller's record sink (``offer(record)``), e.g. for ``--mcap``."""
     cfg = with_start(emu_cfg, start_pose(control, exp))
     if exp.deviation_limit_m is not None:
         rt = dataclasses.replace(rt, safety=dataclasses.replace(rt.safety, deviation_limit=exp.deviation_limit_m))
@@ -110,7 +112,7 @@ def run_once(
         rt = dataclasses.replace(rt, transport=dataclasses.replace(rt.transport, watchdog_timeout=LOCKSTEP_WATCHDOG_S))
         remote = RemoteEmulator(cfg, transport)
         try:
-            ctl = Controller(control, rt, remote.host_link)
+            ctl = Controller(control, rt, remote.host_link, telemetry=telemetry)
             return _drive(control, ctl, _TruthRemote(remote), exp, spec, duration_s, progress)
         finally:
             remote.close()
@@ -118,7 +120,7 @@ def run_once(
 
     emu = InProcessEmulator(cfg, transport=transport)
     try:
-        ctl = Controller(control, rt, emu.host_link)
+        ctl = Controller(control, rt, emu.host_link, telemetry=telemetry)
         return _drive(control, ctl, _TruthInProcess(emu), exp, spec, duration_s, progress)
     finally:
         emu.close()

@@ -28,7 +28,8 @@ SWEEP_METRICS = (
 
 
 def run_paper_experiment(
-    name, controller_cfg, emulator_cfg, duration=None, transport="virtual", plot_dir=None, progress=True
+    name, controller_cfg, emulator_cfg, duration=None, transport="virtual", plot_dir=None, progress=True,
+    mcap_path=None,
 ) -> dict:
     exp = EXPERIMENTS[name]
     control = load_control(controller_cfg)
@@ -37,10 +38,18 @@ def run_paper_experiment(
     duration = exp.duration_s if duration is None else duration
     if duration <= min(exp.settle_s, 3.0):
         raise CpmError(f"--duration {duration:g} s must be longer than the settle time {exp.settle_s:g} s")
-    runs, traces = {}, {}
+    runs, traces, collected = {}, {}, {}
     for spec in exp.runs:
         prog = stderr_progress(f"{name}/{spec.name}") if progress else None
-        runs[spec.name], traces[spec.name] = run_once(control, rt, emu, exp, spec, duration, transport, prog)
+        sink = None
+        if mcap_path:
+            from cpmctl.experiments.mcap_export import RecordCollector
+
+            sink = RecordCollector()
+        runs[spec.name], traces[spec.name] = run_once(control, rt, emu, exp, spec, duration, transport, prog,
+                                                      telemetry=sink)
+        if sink is not None:
+            collected[spec.name] = sink.rows()
     out = {
         "experiment": name,
         "runs": runs,
@@ -55,6 +64,11 @@ def run_paper_experiment(
         from cpmctl.experiments.plots import plot_runs
 
         out["figures"] = plot_runs(name, circle_of(control, exp.path), traces, plot_dir)
+    if mcap_path:
+        from cpmctl.experiments.mcap_export import write_experiment_mcap
+
+        out["mcap"] = {"file": str(mcap_path), "runs": write_experiment_mcap(
+            str(mcap_path), name, controller_cfg, emulator_cfg, collected, exp.path, runs)}
     return out
 
 

@@ -117,6 +117,8 @@ class McapRecordWriter:
                 if self._mode is not None:
                     self.pub.mode_change(ns, self._mode, mode, f"at cycle {int(row[rec.R_CYCLE])}",
                                          self._mode in ACTIVE)
+                else:
+                    self.pub.log(ns, "info", f"mode {mode} at the first record", name="cpmctl.modes")
                 self._mode = mode
             fault = int(row[rec.R_FAULT])
             if fault and fault != self._fault:
@@ -128,9 +130,9 @@ class McapRecordWriter:
                 self.pub.state(ns, row[rec.R_Q:rec.R_Q + 4], row[rec.R_QD:rec.R_QD + 4], row[rec.R_U:rec.R_U + 4],
                                row[rec.R_XI:rec.R_XI + 6], row[rec.R_ETA:rec.R_ETA + 2],
                                float(row[rec.R_TRANSVERSAL_ERROR]), self.path_name, scene=scene)
-                self._next_view = t + 1.0 / VIEW_RATE_HZ
+                self._next_view = t + 1.0 / VIEW_RATE_HZ - 1e-6  # float rounding of t must not skip one
                 if scene:
-                    self._next_scene = t + 1.0 / SCENE_RATE_HZ
+                    self._next_scene = t + 1.0 / SCENE_RATE_HZ - 1e-6
             self.rows += 1
 
     def close(self) -> None:
