@@ -158,3 +158,54 @@ def test_systemd_analyze_verify_is_clean(tmp_path):
     # verify reports unknown keys and bad values as messages naming the file (its exit status stays 0)
     ours = [ln for ln in (proc.stdout + proc.stderr).splitlines() if str(tmp_path) in ln]
     assert ours == [], "\n".join(ours)
+
+
+# --- the CAN template unit ----------------------------------------------------------------------
+# The keys in which cpmctl@.service may differ from cpmctl.service; everything else stays in step.
+TEMPLATE_DIFFERS = {("Unit", "Description"), ("Unit", "After"), ("Unit", "BindsTo"), ("Service", "ExecStart"),
+                    ("Service", "RuntimeDirectory")}
+
+
+@pytest.fixture(scope="module")
+def can_template():
+    return parse_unit(SYSTEMD / "cpmctl@.service")
+
+
+def test_can_template_is_bound_to_its_device(can_template):
+    assert one(can_template, "Unit", "BindsTo") == "sys-subsystem-net-devices-%i.device"
+    assert "sys-subsystem-net-devices-%i.device" in one(can_template, "Unit", "After").split()
+    cmd = one(can_template, "Service", "ExecStart").split()
+    assert cmd[cmd.index("--transport") + 1] == "can" and cmd[cmd.index("--can-channel") + 1] == "%i"
+    assert cmd[cmd.index("--can-interface") + 1] == "socketcan"
+    assert cmd[cmd.index("--socket") + 1] == "/run/cpmctl/%i/control.sock"
+    assert one(can_template, "Service", "RuntimeDirectory") == "cpmctl/%i"
+    assert "AF_CAN" in one(can_template, "Service", "RestrictAddressFamilies").split()
+
+
+def test_can_template_matches_the_plain_unit_elsewhere(daemon, can_template):
+    keys = {(s, k) for s in set(daemon) | set(can_template) for k in set(daemon[s]) | set(can_template[s])}
+    for section, key in sorted(keys - TEMPLATE_DIFFERS):
+        assert daemon[section][key] == can_template[section][key], f"[{section}] {key}"
+
+
+def test_networkd_example_brings_the_bus_up_at_the_config_bitrate():
+    import yaml
+
+    net = parse_unit(SYSTEMD / "80-cpmctl-can.network")
+    assert one(net, "Match", "Name") == "can0"
+    rate = one(net, "CAN", "BitRate")
+    bits = int(float(rate[:-1]) * {"K": 1e3, "M": 1e6}[rate[-1]]) if rate[-1] in "KM" else int(rate)
+    cfg = yaml.safe_load((SYSTEMD.parent / "config" / "controller.yaml").read_text())
+    assert bits == cfg["transport"]["can_bitrate"]
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed")
+def test_systemd_analyze_verify_the_can_instance(tmp_path):
+    (tmp_path / "cpmctl@.service").write_text((SYSTEMD / "cpmctl@.service").read_text())
+    try:
+        proc = subprocess.run(["systemd-analyze", "verify", str(tmp_path / "cpmctl@can0.service")],
+                              capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        pytest.skip(f"systemd-analyze verify could not run here: {err}")
+    ours = [ln for ln in (proc.stdout + proc.stderr).splitlines() if str(tmp_path) in ln]
+    assert ours == [], "\n".join(ours)
