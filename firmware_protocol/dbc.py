@@ -66,10 +66,18 @@ def generate_dbc() -> str:
             text = _signal_comment(sig)
             if text:
                 out.append(f"CM_ SG_ {spec.can_id} {sig.name} {_quoted(text)};")
+    # attributes: the cycle time of every cyclic message (GenMsgCycleTime, ms; 0 = event-driven),
+    # the common convention of CANdb++, cantools (Message.cycle_time), SavvyCAN and bus loggers
+    out.append('BA_DEF_ BO_  "GenMsgCycleTime" INT 0 65535;')
+    out.append('BA_DEF_DEF_  "GenMsgCycleTime" 0;')
+    for spec in TABLE:
+        if spec.cycle_time_ms:
+            out.append(f'BA_ "GenMsgCycleTime" BO_ {spec.can_id} {spec.cycle_time_ms};')
+    # value tables: enums by value; a flag field names each bit's value (one fault) and 0 (none)
     for spec in TABLE:
         for sig in spec.signals:
-            if sig.kind == "enum":
-                pairs = " ".join(f'{int(m)} "{m.name}"' for m in sig.enum)
+            if sig.kind in ("enum", "flags"):
+                pairs = " ".join(f'{int(m)} "{name}"' for name, m in sig.enum.__members__.items())
                 out.append(f"VAL_ {spec.can_id} {sig.name} {pairs} ;")
     out.append("")
     return "\n".join(out)

@@ -189,6 +189,7 @@ TABLE: tuple[MessageSpec, ...] = (
             scalar("rx_error_count", _u8("rx_error_count", 48, "undecodable frames mod 256")),
             scalar("heartbeat_counter", _u8("heartbeat_counter", 56, "last HEARTBEAT counter")),
         ),
+        cycle_time_ms=100,
     ),
     MessageSpec(
         MsgId.VOLTAGE_CMD, VoltageCommand, 8, "CPM_HOST", "every cycle (1 kHz)",
@@ -198,14 +199,15 @@ TABLE: tuple[MessageSpec, ...] = (
             array("u", [Signal(f"u_{i}", 8 + 14 * i, 14, "physical", True, VOLTAGE_LSB, "V",
                                comment=f"{AXIS_NAMES[i]} motor voltage") for i in range(4)]),
         ),
+        cycle_time_ms=1,
     ),
     MessageSpec(
         MsgId.ENCODER_A, EncoderA, 8, "CPM_FW", "one per accepted VOLTAGE_CMD",
-        "Encoder reply, axes 0 (waist) and 1 (shoulder).", _encoder_fields((0, 1)),
+        "Encoder reply, axes 0 (waist) and 1 (shoulder).", _encoder_fields((0, 1)), cycle_time_ms=1,
     ),
     MessageSpec(
         MsgId.ENCODER_B, EncoderB, 8, "CPM_FW", "one per accepted VOLTAGE_CMD",
-        "Encoder reply, axes 2 (elbow) and 3 (wrist).", _encoder_fields((2, 3)),
+        "Encoder reply, axes 2 (elbow) and 3 (wrist).", _encoder_fields((2, 3)), cycle_time_ms=1,
     ),
     MessageSpec(
         MsgId.WATCHDOG_CONFIG, WatchdogConfig, 2, "CPM_HOST", "on demand, while not ENABLED",
@@ -221,6 +223,7 @@ TABLE: tuple[MessageSpec, ...] = (
         MsgId.HEARTBEAT, Heartbeat, 1, "CPM_HOST", "10 Hz",
         "Host liveness, echoed in STATUS; does not feed the watchdog.",
         (scalar("counter", _u8("counter", 0, "+1 per heartbeat mod 256")),),
+        cycle_time_ms=100,
     ),
     MessageSpec(
         MsgId.VERSION_REQUEST, VersionRequest, 2, "CPM_HOST", "at start-up",

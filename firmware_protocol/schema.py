@@ -101,6 +101,7 @@ class MessageSpec:
     rate: str  # when it is sent, for SPEC.md and the DBC comment
     comment: str
     fields: tuple[Field, ...]
+    cycle_time_ms: int = 0  # period of a cyclic message [ms] (DBC GenMsgCycleTime); 0 = event-driven
 
     def __post_init__(self) -> None:
         used = 0

@@ -106,3 +106,21 @@ def test_dbc_scales_are_the_documented_lsbs(db):
     assert a.get_signal_by_name("shoulder_extension").scale == 0.25e-6
     wd = db.get_message_by_name("WATCHDOG_CONFIG").get_signal_by_name("timeout")
     assert (wd.minimum, wd.maximum, wd.unit) == (0.002, 1.0, "s")
+
+
+def test_cycle_times_are_dbc_attributes(db):
+    cycle = {m.name: m.cycle_time for m in db.messages}
+    # 1 kHz control cycle: VOLTAGE_CMD and its two encoder replies; 10 Hz STATUS and HEARTBEAT
+    assert cycle == {"VOLTAGE_CMD": 1, "ENCODER_A": 1, "ENCODER_B": 1, "STATUS": 100, "HEARTBEAT": 100,
+                     "DEVICE_CMD": None, "WATCHDOG_CONFIG": None, "STATUS_REQUEST": None,
+                     "VERSION_REQUEST": None, "VERSION_ANSWER": None}
+    assert db.dbc.attribute_definitions["GenMsgCycleTime"].default_value == 0
+
+
+def test_fault_bits_have_a_value_table(db):
+    faults = db.get_message_by_name("STATUS").get_signal_by_name("faults")
+    names = {int(v): str(n) for v, n in faults.choices.items()}
+    assert names == {0: "NONE", **{int(f): f.name for f in Fault if f}}
+    assert names[1 << 5] == "ENCODER" and names[1 << 7] == "ESTOP"
+    frame = fp.encode(fp.Status(DeviceState.FAULT, Fault.ESTOP, True, 0, CommandResult(0), 0, 0, 0, 0))
+    assert str(db.decode_message(frame.can_id, frame.data)["faults"]) == "ESTOP"
