@@ -21,6 +21,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--socket", dest="daemon_socket", metavar="PATH",
                    help="control socket path (socket.path; same as the global --socket)")
     p.add_argument("--state-dir", metavar="DIR", help="flight-recorder dumps and telemetry (state_dir)")
+    p.add_argument("--can-log", metavar="FILE", help="record every frame of the link to FILE (python-can's "
+                   "writers by extension: .blf .asc .log .csv .trc), off the loop thread")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     p.set_defaults(run=run)
 
@@ -29,9 +31,14 @@ def run(args: argparse.Namespace) -> int:
     from cpmctl.runtime.daemon import Daemon, Overrides
     from cpmctl.runtime.logsetup import setup_logging
 
+    if args.can_log:
+        from cpmctl.transport.can_log import check_path
+
+        check_path(args.can_log)  # a bad file name is a usage error, before anything starts
     logs = setup_logging(getattr(logging, args.log_level.upper()))  # journald-aware, off the loop thread
     ov = Overrides(transport=args.transport, port=args.port, can_interface=args.can_interface,
-                   can_channel=args.can_channel, socket=args.daemon_socket or args.socket, state_dir=args.state_dir)
+                   can_channel=args.can_channel, socket=args.daemon_socket or args.socket, state_dir=args.state_dir,
+                   can_log=args.can_log)
     try:
         return Daemon(args.config, ov).run()
     finally:

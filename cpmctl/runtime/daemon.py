@@ -54,6 +54,7 @@ class Overrides:
     can_channel: str | None = None
     socket: str | None = None
     state_dir: str | None = None
+    can_log: str | None = None  # --can-log FILE: every frame of the link, python-can's writers
 
 
 def load_config(path: str, ov: Overrides | None = None) -> tuple[object, RuntimeSections]:
@@ -90,6 +91,7 @@ class Daemon:
         self.server: ControlServer | None = None
         self.recorder = None
         self.telemetry = None
+        self.can_log = None
         self.loop: FixedRateLoop | None = None
         self.rt_report = None
         self.stop_signal = 0
@@ -106,6 +108,7 @@ class Daemon:
         log.info("numba kernels ready in %.2f s", warm_up(control))  # 2
         self._open_recorder(rt)
         self.link = make_link(rt.transport, source=self.config_path)  # 3
+        self._open_can_log()
         self.link.open()
         self.ctl = Controller(control, rt, self.link, recorder=self.recorder, telemetry=None)
         self.notifier.status(f"handshake on {describe_transport(rt.transport)}")
@@ -135,6 +138,15 @@ class Daemon:
             log.warning("flight recorder disabled: cannot create state_dir %s: %s", rt.state_dir, err.strerror)
             return
         self.recorder = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz, state_dir=rt.state_dir)
+
+    def _open_can_log(self) -> None:
+        if not self.overrides.can_log:
+            return
+        from cpmctl.transport.can_log import CanLogWriter
+
+        self.can_log = CanLogWriter(self.overrides.can_log, channel=self.link.name).start()
+        self.link.tap = self.can_log.offer
+        log.info("bus log: %s", self.can_log.path)
 
     def _open_telemetry(self, rt: RuntimeSections) -> None:
         tc = rt.telemetry
@@ -241,6 +253,7 @@ class Daemon:
             "state_dir": self.rt.state_dir,
             "recorder": None if self.recorder is None else self.recorder.status(),
             "telemetry": None if self.telemetry is None else self.telemetry.status(),
+            "can_log": None if self.can_log is None else self.can_log.status(),
             "realtime": None if self.rt_report is None else self.rt_report.as_dict(),
             "watchdog": None if wd is None or wd.period is None else
             {"interval_s": wd.period * 2, "pings": wd.pings, "withheld": wd.withheld},
@@ -259,4 +272,6 @@ class Daemon:
             self.recorder.flush(timeout=5.0)
         if self.link is not None:
             self.link.close()
+        if self.can_log is not None:
+            self.can_log.close()
         self.notifier.close()

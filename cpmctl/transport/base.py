@@ -34,6 +34,9 @@ class Link(ABC):
         self.name = name
         self._is_open = False
         self._counters: dict[str, int] = {"tx_frames": 0, "rx_frames": 0}
+        # tap(frame, sent): sees every frame sent and received (cpmctl daemon --can-log); it must
+        # not block (see cpmctl.transport.can_log)
+        self.tap = None
 
     # --- public API ---------------------------------------------------------------------------
     def open(self) -> Link:
@@ -67,6 +70,8 @@ class Link(ABC):
                             f"got {type(frame).__name__}")
         self._send_impl(frame)
         self._counters["tx_frames"] += 1
+        if self.tap is not None:
+            self.tap(frame, True)
 
     def recv(self, timeout: float | None = 0.0) -> Frame | None:
         """The next frame, or None if none arrived within ``timeout`` seconds."""
@@ -77,6 +82,8 @@ class Link(ABC):
         frame = self._recv_impl(timeout)
         if frame is not None:
             self._counters["rx_frames"] += 1
+            if self.tap is not None:
+                self.tap(frame, False)
         return frame
 
     def recv_or_raise(self, timeout: float) -> Frame:
