@@ -43,6 +43,7 @@ def run_realtime(
     spin_us: float | None = None,
     emulator_busy_poll: bool = False,
     floor_seconds: float = 2.0,
+    foxglove: bool = False,
     ready_timeout: float = 180.0,
 ) -> dict:
     """``runs`` real-time runs of ``seconds``; medians, every run, the profile and the host floor."""
@@ -58,7 +59,7 @@ def run_realtime(
         for k in range(runs):
             _log(f"realtime run {k + 1} of {runs}")
             results.append(_one_run(seconds, ctl_path, emu_path, transport, fifo_priority, emulator_busy_poll,
-                                    f"{tmp}/run{k}", ready_timeout))
+                                    f"{tmp}/run{k}", ready_timeout, foxglove))
     from cpmctl.bench.host_floor import measure_host_floor
 
     _log(f"host floor: the loop alone and CPU availability, {floor_seconds:g} s each")
@@ -84,13 +85,14 @@ def run_realtime(
             "spin_us_from": "--spin-us" if spin_us is not None else "config",
             "sched": "fifo" if fifo_priority is not None else "as configured",
             "emulator_busy_poll": bool(emulator_busy_poll),
+            "foxglove_bridge": bool(foxglove),
         },
         "host_floor": floor,
     }
 
 
 def _one_run(seconds: float, ctl_path: str, emu_path: str, transport: str, fifo_priority: int | None,
-             busy_poll: bool, tmp: str, ready_timeout: float) -> dict:
+             busy_poll: bool, tmp: str, ready_timeout: float, foxglove: bool = False) -> dict:
     from cpmctl import ipc
 
     os.makedirs(tmp)
@@ -139,9 +141,15 @@ def _one_run(seconds: float, ctl_path: str, emu_path: str, transport: str, fifo_
             _log(f"daemon still in FAULT after a reset; measuring the loop in FAULT: {start_refused}")
         else:
             _log(f"daemon READY, path following for {seconds:g} s")
-        before = ipc.request(ctl_sock, {"cmd": "status"})
-        time.sleep(seconds)
-        st = ipc.request(ctl_sock, {"cmd": "status"})
+        bridge = contextlib.nullcontext()
+        if foxglove:  # `cpmctl foxglove` attached, a client subscribed to every channel
+            from cpmctl.foxglove.attach import attach_foxglove
+
+            bridge = attach_foxglove(ctl_sock, f"{tmp}/foxglove.log")
+        with bridge as fox:
+            before = ipc.request(ctl_sock, {"cmd": "status"})
+            time.sleep(seconds)
+            st = ipc.request(ctl_sock, {"cmd": "status"})
         with contextlib.suppress(Exception):
             ipc.request(ctl_sock, {"cmd": "stop"})
     finally:
@@ -162,6 +170,7 @@ def _one_run(seconds: float, ctl_path: str, emu_path: str, transport: str, fifo_
         "faults_before_start": faults_before_start,
         "start_refused": start_refused,
         "realtime_applied": (st.get("daemon") or {}).get("realtime"),
+        **({"foxglove_messages": fox.messages, "foxglove_client": fox.client} if foxglove else {}),
     }
 
 

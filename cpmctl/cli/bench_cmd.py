@@ -59,6 +59,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--emulator-busy-poll", action="store_true",
                    help="real-time run with the emulator busy-polling (cpmctl emulator --busy-poll); "
                         "default: it sleeps")
+    p.add_argument("--foxglove", action="store_true",
+                   help="real-time run with `cpmctl foxglove` attached and a WebSocket client subscribed")
     p.set_defaults(run=run)
 
 
@@ -145,7 +147,7 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
     return run_realtime(seconds=seconds, runs=args.runs, controller_config=args.config,
                         emulator_config=args.emulator_config, transport=args.transport, fifo_priority=args.fifo,
                         spin_us=args.spin_us, emulator_busy_poll=args.emulator_busy_poll,
-                        floor_seconds=0.5 if args.quick else 2.0)
+                        floor_seconds=0.5 if args.quick else 2.0, foxglove=args.foxglove)
 
 
 def _print_table(result: dict) -> None:
