@@ -205,3 +205,18 @@ def test_version():
     from importlib.metadata import version
 
     assert version("cpmctl") == cpmctl.__version__  # the installed metadata reads the same attribute
+
+
+def test_the_readme_example_script_runs(scripted, capsys, monkeypatch):
+    import runpy
+    from pathlib import Path
+
+    s = scripted(lambda req: (json.dumps({"ok": True, "mode": "PATH", "transversal_error_mm": 0.1}) + "\n").encode())
+    script = Path(__file__).resolve().parent.parent / "examples" / "client_demo.py"
+    monkeypatch.setattr(sys, "argv", [str(script), "--socket", s.path, "--seconds", "1"])
+    monkeypatch.setattr("time.sleep", lambda dt: None)
+    with pytest.raises(SystemExit) as done:
+        runpy.run_path(str(script), run_name="__main__")
+    assert done.value.code == 0
+    assert [r["cmd"] for r in s.requests] == ["start", "status", "status", "stop"]
+    assert "transversal error 0.1 mm" in capsys.readouterr().out
