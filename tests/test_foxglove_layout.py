@@ -45,3 +45,10 @@ def test_every_plotted_path_is_a_published_field():
                 assert int(index) < props[field]["maxItems"]
     panels = {m for m in re.findall(r'"panelType": "(\w+)"', LAYOUT_FILE.read_text())}
     assert panels == {"ThreeDee", "Plot", "Log"}
+
+
+def test_print_layout_writes_the_shipped_file(capsys):
+    from cpmctl.cli import main
+
+    assert main(["foxglove", "--print-layout"]) == 0
+    assert capsys.readouterr().out == LAYOUT_FILE.read_text()

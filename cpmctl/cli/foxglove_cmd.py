@@ -24,10 +24,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, metavar="HZ",
                    help=f"status polls per second (default {DEFAULT_RATE_HZ:g}; the daemon publishes ~50 Hz)")
     p.add_argument("--config", metavar="FILE", help="controller.yaml for geometry and paths (default: the daemon's)")
+    p.add_argument("--print-layout", action="store_true",
+                   help="print the shipped Foxglove layout (JSON) on stdout and exit: cpmctl foxglove "
+                   "--print-layout > cpmctl-layout.json, then import it in Foxglove")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.print_layout:
+        from cpmctl.foxglove.layout import LAYOUT_FILE
+
+        print(LAYOUT_FILE.read_text(), end="")
+        return 0
     if importlib.util.find_spec("foxglove") is None:
         raise CommandError("cpmctl foxglove needs the optional package foxglove-sdk: pip install 'cpmctl[foxglove]'")
     if not 0 <= args.port <= 65535:
