@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from cpmctl.errors import CommandError
@@ -25,19 +26,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("name", choices=NAMES, metavar="NAME", help=" | ".join(NAMES))
     p.add_argument(
         "--emulator-config",
-        default="config/emulator.yaml",
         metavar="FILE",
-        help="the true plant (default: config/emulator.yaml)",
+        help="the true plant (default: ./config/emulator.yaml, else the shipped one)",
     )
     p.add_argument(
         "--config",
-        default="config/controller.yaml",
         metavar="FILE",
-        help="controller config (default: config/controller.yaml)",
+        help="controller config (default: ./config/controller.yaml, else the shipped one)",
     )
     p.add_argument("--duration", type=float, metavar="S", help="seconds per run (default: the experiment's)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout, nothing else")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument("--mcap", metavar="FILE", help="write the runs' cycle records with the Foxglove channels "
+                   "and the configs to an MCAP file (needs foxglove-sdk; not for robustness-sweep)")
     p.add_argument(
         "--transport",
         choices=TRANSPORTS,
@@ -58,7 +59,21 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--duration must be > 0 s, got {args.duration:g}")
     if args.samples < 1:
         raise CommandError(f"--samples must be >= 1, got {args.samples}")
+    from cpmctl.config.shipped import default_config
+
+    args.config = args.config or default_config("controller.yaml")
+    args.emulator_config = args.emulator_config or default_config("emulator.yaml")
     progress = not args.quiet
+    if args.mcap:
+        from cpmctl.runtime.telemetry import mcap_available
+
+        if args.name in ("robustness-sweep", "approach"):
+            raise CommandError(f"--mcap: {args.name} has no single timeline; use it with "
+                               "robust-vs-state-feedback or path-vs-trajectory")
+        if not mcap_available():
+            raise CommandError("--mcap needs the optional package foxglove-sdk: pip install 'cpmctl[mcap]'")
+        if os.path.isdir(args.mcap):
+            raise CommandError(f"--mcap {args.mcap}: is a directory, give a file name")
     if args.name == "approach":
         from cpmctl.experiments.approach import print_table, run_approach_experiment
 
@@ -82,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
         )
     else:
         out = run_paper_experiment(
-            args.name, args.config, args.emulator_config, args.duration, args.transport, args.plot, progress
+            args.name, args.config, args.emulator_config, args.duration, args.transport, args.plot, progress,
+            mcap_path=args.mcap,
         )
     if args.json:
         json.dump(out, sys.stdout)
@@ -126,3 +142,5 @@ def _table(out: dict) -> None:
             print(f"{key:26s}" + "".join(f"{v:18.3f}" if isinstance(v, float) else f"{v!s:>18s}" for v in vals))
     for f in out.get("figures", []):
         print(f"figure: {f}")
+    if "mcap" in out:
+        print(f"mcap: {out['mcap']['file']}")
