@@ -16,9 +16,9 @@ from pathlib import Path
 from cpmctl.errors import CommandError
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
-# the files, in the order `cpmctl init` lists them; controller.yaml and emulator*.yaml name
-# cpm.yaml relative to themselves, so they stay together in one folder
-NAMES = ("controller.yaml", "cpm.yaml", "emulator.yaml", "emulator-nominal.yaml")
+# the files, as the package holds them (one definition: the folder); controller.yaml and
+# emulator*.yaml name cpm.yaml relative to themselves, so they stay together in one folder
+NAMES = tuple(sorted(p.name for p in SHIPPED_DIR.glob("*.yaml")))
 LOCAL_DIR = "config"
 
 
