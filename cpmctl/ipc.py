@@ -4,7 +4,9 @@ One request per line, one reply per line, each a JSON object. Replies carry ``"o
 ``"ok": false, "error": "..."``. The server runs in its own thread with a selector, serves many
 clients at once, and never blocks the caller's real-time loop: the handler it calls must itself
 be non-blocking (the daemon's handler reads a published status snapshot, or posts a command to
-the loop's queue and waits for the loop's answer with a timeout).
+the loop's queue and waits for the loop's answer with a timeout). Its bounds (connections,
+output buffers, line size and shape, rates) are :class:`cpmctl.ipc_guard.Limits`; see
+docs/control-socket.md.
 
 No network port is ever opened: only a filesystem socket, mode 0660 by default.
 """
@@ -12,38 +14,88 @@ No network port is ever opened: only a filesystem socket, mode 0660 by default.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
+import logging
 import os
 import selectors
 import socket
 import stat
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
 from cpmctl.errors import CommandError, TransportError
+from cpmctl.ipc_guard import Limits, TokenBucket, check_line, is_stop_line
+
+log = logging.getLogger("cpmctl.ipc")
 
 Handler = Callable[[dict], dict]
-MAX_LINE = 64 * 1024  # a request longer than this is refused and the connection closed
+LISTEN_BACKLOG = 128  # pending connects the kernel holds while the thread is busy
+ACCEPT_BATCH = 16  # accepts per turn (< max_clients: a new client is read before it could be shed)
+ACCEPT_BACKOFF = 0.05  # s: accept paused after an error it could not shed its way out of
+HEARTBEAT_EVERY = 0.1  # s: the longest select wait, so the heartbeat moves while idle
 
 
 class SocketUnavailable(TransportError):
     """Nothing is listening at the socket path."""
 
 
-class JsonLineServer:
-    """Serve ``handler(request) -> reply`` on a Unix socket at ``path``."""
+class _Conn:
+    """One client: its socket, input and output buffers, rate bucket and bookkeeping."""
 
-    def __init__(self, path: str, handler: Handler, mode: int = 0o660):
+    __slots__ = ("sock", "inbuf", "outbuf", "bucket", "opened", "active", "paused_until", "closing", "events")
+
+    def __init__(self, sock: socket.socket, bucket: TokenBucket, now: float):
+        self.sock = sock
+        self.inbuf = bytearray()
+        self.outbuf = bytearray()
+        self.bucket = bucket
+        self.opened = now
+        self.active = now  # last request or connect
+        self.paused_until: float | None = None  # reading paused by the rate limit until then
+        self.closing = False  # drop once the output is sent
+        self.events = 0  # what the selector watches now
+
+
+class JsonLineServer:
+    """Serve ``handler(request) -> reply`` on a Unix socket at ``path``, within ``limits``.
+
+    One thread, one selector, non-blocking sockets both ways. What it guarantees:
+      * every exception is contained: per request (an error reply), per connection (that one is
+        dropped) and per loop turn (counted in ``errors``, logged, the server goes on);
+      * at most ``limits.max_clients`` connections: a new one sheds the oldest idle one, so a new
+        ``estop`` always gets in; EMFILE in accept sheds too, or backs off 50 ms, never ends the thread;
+      * a reply is queued in a bounded per-client buffer and sent as the client reads: a client
+        that never reads is dropped when its buffer is full, and never delays anyone else;
+      * each line is checked by :func:`cpmctl.ipc_guard.check_line` before ``json.loads``;
+      * per-connection and total token buckets: a client over its rate is not read until it has a
+        token again (backpressure, not refusal); exact ``estop`` / ``stop`` lines skip both buckets;
+      * ``heartbeat`` is the monotonic time of the thread's last turn (at least every 0.1 s unless a
+        handler is running): :meth:`alive` tells a watchdog whether the command path still turns.
+    """
+
+    def __init__(self, path: str, handler: Handler, mode: int = 0o660, limits: Limits | None = None,
+                 clock: Callable[[], float] = time.monotonic):
         self.path = path
         self.handler = handler
         self.mode = mode
+        self.limits = limits or Limits()
+        self.clock = clock
         self._sel = selectors.DefaultSelector()
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._stop_r, self._stop_w = os.pipe()
-        self._bufs: dict[socket.socket, bytearray] = {}
-        self.errors = 0
+        self._conns: dict[socket.socket, _Conn] = {}
+        self._paused: set[_Conn] = set()
+        self._accept_resume: float | None = None  # accept backed off (EMFILE) until then
+        self._stopping = False
+        self._total: TokenBucket | None = None
+        self.heartbeat = clock()
+        self.errors = 0  # handler bugs and contained server errors
+        self.counters = {"accepted": 0, "shed": 0, "dropped_slow": 0, "refused_lines": 0, "rate_paused": 0,
+                         "accept_errors": 0, "server_errors": 0}
 
     def start(self) -> JsonLineServer:
         if os.path.exists(self.path) or os.path.islink(self.path):
@@ -63,14 +115,26 @@ class JsonLineServer:
             sock.close()
             raise TransportError(f"{self.path}: cannot bind control socket: {err.strerror}") from None
         os.chmod(self.path, self.mode)
-        sock.listen(16)
+        sock.listen(LISTEN_BACKLOG)
         sock.setblocking(False)
         self._sock = sock
+        lim = self.limits
+        self._total = TokenBucket(lim.total_rate, lim.total_burst, self.clock())
         self._sel.register(sock, selectors.EVENT_READ, "accept")
         self._sel.register(self._stop_r, selectors.EVENT_READ, "stop")
+        self.heartbeat = self.clock()
         self._thread = threading.Thread(target=self._serve, name=f"ipc:{self.path}", daemon=True)
         self._thread.start()
         return self
+
+    def alive(self, now: float, timeout: float) -> bool:
+        """The server thread runs and turned within ``timeout`` s of ``now`` (its clock)."""
+        th = self._thread
+        return th is not None and th.is_alive() and now - self.heartbeat <= timeout
+
+    def status(self) -> dict:
+        return {"clients": len(self._conns), "max_clients": self.limits.max_clients, "errors": self.errors,
+                **self.counters}
 
     def close(self) -> None:
         if self._thread is not None:
@@ -78,7 +142,7 @@ class JsonLineServer:
             self._thread.join(timeout=2.0)
             self._thread = None
         if self._sock is not None:
-            for conn in list(self._bufs):
+            for conn in list(self._conns.values()):
                 self._drop(conn)
             with contextlib.suppress(KeyError, ValueError):
                 self._sel.unregister(self._sock)
@@ -99,34 +163,121 @@ class JsonLineServer:
 
     # --- the server thread ---------------------------------------------------------------------
     def _serve(self) -> None:
-        while True:
-            for key, _ in self._sel.select(timeout=1.0):
-                if key.data == "stop":
-                    return
-                if key.data == "accept":
-                    self._accept()
-                else:
-                    self._read(key.fileobj)  # type: ignore[arg-type]
+        while not self._stopping:
+            self.heartbeat = self.clock()
+            try:
+                self._turn()
+            except Exception:  # noqa: BLE001 - contained: the command path must outlive any bug
+                self.errors += 1
+                self.counters["server_errors"] += 1
+                log.exception("control socket: error in the server loop (contained)")
+                time.sleep(0.01)  # no busy loop if it repeats
 
-    def _accept(self) -> None:
+    def _turn(self) -> None:
+        now = self.clock()
+        timeout = HEARTBEAT_EVERY
+        for c in self._paused:
+            timeout = min(timeout, max(0.0, c.paused_until - now))
+        if self._accept_resume is not None:
+            timeout = min(timeout, max(0.0, self._accept_resume - now))
+        for key, mask in self._sel.select(timeout=timeout):
+            if key.data == "stop":
+                self._stopping = True
+                return
+            if key.data == "accept":
+                self._accept_some()
+                continue
+            conn: _Conn = key.data
+            if conn.sock not in self._conns:
+                continue  # dropped earlier in this turn
+            try:
+                if mask & selectors.EVENT_WRITE:
+                    self._flush(conn)
+                if mask & selectors.EVENT_READ and conn.sock in self._conns:
+                    self._read(conn)
+            except Exception:  # noqa: BLE001 - one connection's trouble ends that connection only
+                self.errors += 1
+                self.counters["server_errors"] += 1
+                log.exception("control socket: dropping a client after an error (contained)")
+                self._drop(conn)
+        now = self.clock()
+        if self._accept_resume is not None and now >= self._accept_resume:
+            self._accept_resume = None
+            self._sel.register(self._sock, selectors.EVENT_READ, "accept")
+        for c in [c for c in self._paused if c.paused_until <= now]:
+            self._paused.discard(c)
+            c.paused_until = None
+            if c.sock in self._conns:
+                self._process(c)
+                self._watch(c)
+
+    def _accept_some(self) -> None:
         assert self._sock is not None
-        try:
-            conn, _ = self._sock.accept()
-        except BlockingIOError:
+        for _ in range(ACCEPT_BATCH):  # a batch < max_clients: a new client is read before it can be shed
+            try:
+                sock, _ = self._sock.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as err:
+                self.counters["accept_errors"] += 1
+                if err.errno in (errno.EMFILE, errno.ENFILE, errno.ENOBUFS, errno.ENOMEM) and self._shed():
+                    continue  # a descriptor is free again: try once more
+                log.warning("control socket: accept failed (%s); backing off %g s", err.strerror, ACCEPT_BACKOFF)
+                self._sel.unregister(self._sock)
+                self._accept_resume = self.clock() + ACCEPT_BACKOFF
+                return
+            if len(self._conns) >= self.limits.max_clients:
+                self._shed()
+            now = self.clock()
+            sock.setblocking(False)
+            lim = self.limits
+            conn = _Conn(sock, TokenBucket(lim.client_rate, lim.client_burst, now), now)
+            self._conns[sock] = conn
+            self.counters["accepted"] += 1
+            self._watch(conn)
+
+    def _shed(self) -> bool:
+        """Close the least recently active idle connection (or, if none is idle, the least recently
+        active one). False if there is none."""
+        if not self._conns:
+            return False
+        conns = list(self._conns.values())
+        idle = [c for c in conns if not c.outbuf and not c.inbuf]
+        victim = min(idle or conns, key=lambda c: c.active)
+        self.counters["shed"] += 1
+        self._drop(victim)
+        return True
+
+    def _watch(self, conn: _Conn) -> None:
+        """Register what the selector must watch for ``conn`` now."""
+        ev = 0
+        if conn.paused_until is None and not conn.closing:
+            ev |= selectors.EVENT_READ
+        if conn.outbuf:
+            ev |= selectors.EVENT_WRITE
+        if ev == conn.events:
             return
-        conn.setblocking(False)
-        self._bufs[conn] = bytearray()
-        self._sel.register(conn, selectors.EVENT_READ, "conn")
+        if conn.events == 0:
+            self._sel.register(conn.sock, ev, conn)
+        elif ev == 0:
+            self._sel.unregister(conn.sock)
+        else:
+            self._sel.modify(conn.sock, ev, conn)
+        conn.events = ev
 
-    def _drop(self, conn: socket.socket) -> None:
-        self._bufs.pop(conn, None)
-        with contextlib.suppress(KeyError, ValueError):
-            self._sel.unregister(conn)
-        conn.close()
+    def _drop(self, conn: _Conn) -> None:
+        self._conns.pop(conn.sock, None)
+        self._paused.discard(conn)
+        if conn.events:
+            with contextlib.suppress(KeyError, ValueError, OSError):
+                self._sel.unregister(conn.sock)
+            conn.events = 0
+        with contextlib.suppress(OSError):
+            conn.sock.close()
 
-    def _read(self, conn: socket.socket) -> None:
+    def _read(self, conn: _Conn) -> None:
         try:
-            chunk = conn.recv(65536)
+            chunk = conn.sock.recv(65536)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
@@ -134,22 +285,52 @@ class JsonLineServer:
         if not chunk:
             self._drop(conn)
             return
-        buf = self._bufs[conn]
-        buf.extend(chunk)
-        while b"\n" in buf:
-            line, _, rest = bytes(buf).partition(b"\n")
-            buf[:] = rest
-            self._reply(conn, self._handle_line(line))
-        if len(buf) > MAX_LINE:
-            self._reply(conn, {"ok": False, "error": f"request longer than {MAX_LINE} bytes"})
-            self._drop(conn)
+        conn.inbuf += chunk
+        conn.active = self.clock()
+        self._process(conn)
+        if conn.sock in self._conns:
+            self._watch(conn)
+
+    def _process(self, conn: _Conn) -> None:
+        """Answer the complete lines in ``conn``'s buffer while its rate allows."""
+        buf = conn.inbuf
+        total = self._total
+        while conn.sock in self._conns and not conn.closing:
+            i = buf.find(b"\n")
+            if i < 0:
+                if len(buf) > self.limits.max_line:
+                    self.counters["refused_lines"] += 1
+                    self._send(conn, {"ok": False, "kind": "invalid",
+                                      "error": f"request longer than {self.limits.max_line} bytes"})
+                    conn.closing = True  # the rest of that line is not worth reading
+                    buf.clear()
+                    if not conn.outbuf:
+                        self._drop(conn)
+                return
+            line = bytes(buf[:i])
+            if not is_stop_line(line):
+                now = self.clock()
+                ready = max(conn.bucket.ready_at(now), total.ready_at(now))
+                if ready > now:
+                    conn.paused_until = ready
+                    self._paused.add(conn)
+                    self.counters["rate_paused"] += 1
+                    return
+                conn.bucket.take(now)
+                total.take(now)
+            del buf[: i + 1]
+            self._send(conn, self._handle_line(line))
 
     def _handle_line(self, line: bytes) -> dict:
         if not line.strip():
             return {"ok": False, "error": "empty request"}
+        why = check_line(line, self.limits)
+        if why is not None:
+            self.counters["refused_lines"] += 1
+            return {"ok": False, "kind": "invalid", "error": why}
         try:
             req = json.loads(line)
-        except (ValueError, UnicodeDecodeError) as err:
+        except Exception as err:  # noqa: BLE001 - any parse failure is the client's: ValueError, UnicodeError, ...
             return {"ok": False, "error": f"request is not valid JSON: {err}"}
         if not isinstance(req, dict):
             return {"ok": False, "error": "request must be a JSON object"}
@@ -159,21 +340,41 @@ class JsonLineServer:
             return {"ok": False, "error": str(err)}
         except Exception as err:  # noqa: BLE001 - a handler bug must not kill the server
             self.errors += 1
+            log.exception("control socket: handler error (contained)")
             return {"ok": False, "error": f"internal error: {type(err).__name__}: {err}"}
         reply.setdefault("ok", True)
         return reply
 
-    def _reply(self, conn: socket.socket, reply: dict) -> None:
-        data = (json.dumps(reply, default=_jsonable) + "\n").encode()
+    def _send(self, conn: _Conn, reply: dict) -> None:
+        """Queue one reply; send what the socket takes now; drop a client whose queue is full."""
         try:
-            conn.setblocking(True)
-            conn.settimeout(1.0)
-            conn.sendall(data)
-        except OSError:
+            data = (json.dumps(reply, default=_jsonable) + "\n").encode()
+        except (TypeError, ValueError) as err:
+            self.errors += 1
+            data = (json.dumps({"ok": False, "error": f"internal error: reply not serialisable: {err}"}) +
+                    "\n").encode()
+        if len(conn.outbuf) + len(data) > self.limits.max_output:
+            self.counters["dropped_slow"] += 1
             self._drop(conn)
             return
-        with contextlib.suppress(OSError):
-            conn.setblocking(False)
+        conn.outbuf += data
+        self._flush(conn)
+
+    def _flush(self, conn: _Conn) -> None:
+        out = conn.outbuf
+        while out:
+            try:
+                n = conn.sock.send(out)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self._drop(conn)
+                return
+            del out[:n]
+        if not out and conn.closing:
+            self._drop(conn)
+            return
+        self._watch(conn)
 
 
 def _jsonable(o: Any) -> Any:

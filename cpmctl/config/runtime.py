@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from cpmctl.config.schema import between, each, ge, gt, param
+from cpmctl.ipc_guard import Limits
 
 Err = Callable[[str, str], None]
 
@@ -196,9 +197,53 @@ class TransportConfig:
 
 @dataclass(frozen=True)
 class SocketConfig:
-    """The control socket (a Unix domain socket, mode 0660; no network port)."""
+    """The control socket (a Unix domain socket, mode 0660; no network port) and its bounds.
+
+    The bounds keep the operator's path to ``stop`` / ``estop`` open against any client; the value
+    of each and why: docs/control-socket.md. Defaults are those of :class:`cpmctl.ipc_guard.Limits`.
+    """
 
     path: str = param(default="/run/cpmctl/control.sock", rule=_socket_path)
+    max_clients: int = param(
+        default=Limits.max_clients, rule=between(2, 512),
+        doc="open connections; a new one sheds the oldest idle one (<= 512: well inside the default "
+            "descriptor limit of 1024)",
+    )
+    max_line: int = param(unit="B", default=Limits.max_line, rule=between(256, 65536),
+                          doc="bytes in one request line (a real request is < 200)")
+    max_brackets: int = param(default=Limits.max_brackets, rule=between(1, 64),
+                              doc="'[' + '{' outside strings in one line: the nesting bound")
+    max_digits: int = param(default=Limits.max_digits, rule=between(17, 100),
+                            doc="longest digit run in a line (17 = every double's significant digits)")
+    max_output: int = param(unit="B", default=Limits.max_output, rule=between(16384, 4 * 1024 * 1024),
+                            doc="replies queued for a client that does not read; beyond this it is dropped")
+    client_rate: float = param(unit="1/s", default=Limits.client_rate, rule=between(1.0, 10000.0),
+                               doc="requests per second per connection (a faster client is read later)")
+    client_burst: float = param(default=Limits.client_burst, rule=between(1.0, 10000.0))
+    total_rate: float = param(unit="1/s", default=Limits.total_rate, rule=between(1.0, 10000.0),
+                              doc="requests per second over all connections (exact stop/estop lines are exempt)")
+    total_burst: float = param(default=Limits.total_burst, rule=between(1.0, 10000.0))
+    reply_timeout: float = param(
+        unit="s", default=0.5, rule=between(0.01, 5.0),
+        doc="a command the loop has not taken by then is not carried out, and the reply says so",
+    )
+    heartbeat_timeout: float = param(
+        unit="s", default=1.0, rule=between(0.2, 30.0),
+        doc="the socket thread must turn this often; else WATCHDOG=1 stops and the daemon makes a "
+            "controlled stop and exits 1",
+    )
+
+    def limits(self) -> Limits:
+        return Limits(**{k: getattr(self, k) for k in Limits.__dataclass_fields__})
+
+    def _check(self, err: Err) -> None:
+        if self.client_rate > self.total_rate:
+            err("client_rate", f"must not exceed total_rate ({self.total_rate:g}), got {self.client_rate:g}")
+        # the thread waits up to reply_timeout (+ 0.1 s for a command the loop took) in one turn
+        if self.heartbeat_timeout < self.reply_timeout + 0.2:
+            err("heartbeat_timeout", f"must be at least reply_timeout + 0.2 s ({self.reply_timeout + 0.2:g} s): a "
+                "command waiting for the loop holds the socket thread that long; got "
+                f"{self.heartbeat_timeout:g}")
 
 
 @dataclass(frozen=True)
@@ -210,6 +255,11 @@ class TelemetryConfig:
     formats: str = param(default="csv", rule=nonempty, doc="comma-separated: csv, mcap")
     decimation: int = param(default=1, rule=ge(1), doc="write every n-th cycle")
     queue_size: int = param(default=4096, rule=ge(16))
+    max_file_bytes: int = param(
+        unit="B", default=1 << 30, rule=between(1 << 20, 1 << 36),
+        doc="a telemetry file is rotated at this size (one older file kept): at most ~2x this per format "
+            "(CSV at 1 kHz, decimation 1: ~1.4 GB an hour)",
+    )
 
 
 @dataclass(frozen=True)

@@ -60,6 +60,26 @@ class Command:
     jog_stop: bool = False
 
 
+def _short(v: Any, n: int = 40) -> str:
+    """repr of a bad value, cut to ``n`` characters (an int of 400 digits is not worth echoing)."""
+    try:
+        r = repr(v)
+    except ValueError:  # int too large to convert to str
+        r = f"an integer of {v.bit_length()} bits"
+    return r if len(r) <= n else f"{r[:n]}... ({len(r)} characters)"
+
+
+def _is_finite_number(v: Any) -> bool:
+    """A JSON number that is a finite float: not a bool, not inf/nan, not an int beyond float range
+    (``math.isfinite(10**400)`` raises OverflowError; that is a bad request, not a server error)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 class CommandParser:
     """Turns requests into Commands against one controller config (thread-safe: read-only)."""
 
@@ -90,6 +110,8 @@ class CommandParser:
                 raise CommandError(f"jog: 'stop' must be true or false, got {req['stop']!r}")
             if "velocity" not in req:
                 raise CommandError("jog: missing field 'velocity'")
+            if not _is_finite_number(req["velocity"]):
+                raise CommandError(f"jog: 'velocity' must be a finite number, got {_short(req['velocity'])}")
             return Command(name, jog=self.jog_validator(req.get("joint"), req.get("axis"), req["velocity"]))
         return Command(name)
 
@@ -104,8 +126,8 @@ class CommandParser:
             raise CommandError(f"start: 'controller' must be robust, state-feedback or pid, got {ctl!r}")
         ctl = CONTROLLERS[ctl]
         speed = req.get("speed", self.control.controllers.tangential.speed_ref)
-        if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not math.isfinite(speed):
-            raise CommandError(f"start: 'speed' must be a finite number in m/s, got {speed!r}")
+        if not _is_finite_number(speed):
+            raise CommandError(f"start: 'speed' must be a finite number in m/s, got {_short(speed)}")
         if abs(speed) > self.max_speed:
             raise CommandError(f"start: speed {speed * 1e3:g} mm/s exceeds the limit {self.max_speed * 1e3:g} mm/s")
         path = self.control.paths[path_name]
@@ -114,8 +136,8 @@ class CommandParser:
             if ctl != "pid":
                 raise CommandError("start: 'trajectory_start' applies to controller pid only (path following "
                                    "has no time parametrisation)")
-            if isinstance(arc0, bool) or not isinstance(arc0, (int, float)) or not math.isfinite(arc0):
-                raise CommandError(f"start: 'trajectory_start' must be a finite arc position in m, got {arc0!r}")
+            if not _is_finite_number(arc0):
+                raise CommandError(f"start: 'trajectory_start' must be a finite arc position in m, got {_short(arc0)}")
         try:
             if ctl == "pid":
                 holder = PidTracker(self.control.model.P, path, self.control.pid_gains(float(speed)))

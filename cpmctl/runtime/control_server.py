@@ -1,13 +1,20 @@
 """The control socket: JSON lines on a Unix domain socket (mode 0660, no network port), served by
 :class:`cpmctl.ipc.JsonLineServer` in its own thread, many clients at once.
 
-Nothing here can block the control loop:
+Nothing here can block the control loop, and no client can close the operator's path to
+``stop`` / ``estop`` (connection cap with shedding, bounded output buffers, bounded parse cost,
+rate limits: :class:`cpmctl.ipc.JsonLineServer`, docs/control-socket.md):
   * ``status`` is answered from the snapshot the loop publishes (~50 Hz) plus the loop statistics,
     both read without a lock;
   * every other command is validated HERE, in the socket thread (a bad one gets
     ``{"ok": false, "kind": "invalid", "error": ...}`` naming what was wrong), then posted to the
     loop's queue, which the loop drains at the start of each cycle; the socket thread waits for
-    the answer with a timeout. Refusals (e.g. ``start`` in FAULT) come back with ``"kind": "refused"``.
+    the answer with a timeout. Refusals (e.g. ``start`` in FAULT) come back with ``"kind": "refused"``;
+    a command the loop did not take by its deadline is never carried out and comes back with
+    ``"kind": "expired"``.
+
+:meth:`ControlServer.alive` is the command path's heartbeat: the daemon feeds the systemd watchdog
+only while it is fresh, and makes a controlled stop when it is not.
 """
 
 from __future__ import annotations
@@ -16,18 +23,30 @@ from collections.abc import Callable
 
 from cpmctl.errors import CommandError
 from cpmctl.ipc import JsonLineServer
+from cpmctl.ipc_guard import Limits
 
 
 class ControlServer:
     def __init__(self, controller, path: str, loop_stats=None, extra: Callable[[], dict] | None = None,
-                 reply_timeout: float = 1.0):
+                 reply_timeout: float = 0.5, limits: Limits | None = None, heartbeat_timeout: float = 1.0):
         self.controller = controller
         self.path = path
         self.loop_stats = loop_stats
         self.extra = extra
         self.reply_timeout = reply_timeout
+        self.heartbeat_timeout = heartbeat_timeout
         self.requests = 0
-        self._server = JsonLineServer(path, self.handle, mode=0o660)
+        self._server = JsonLineServer(path, self.handle, mode=0o660, limits=limits)
+
+    @classmethod
+    def from_config(cls, controller, sock, loop_stats=None, extra: Callable[[], dict] | None = None):
+        """From config ``socket:`` (:class:`cpmctl.config.runtime.SocketConfig`)."""
+        return cls(controller, sock.path, loop_stats, extra, reply_timeout=sock.reply_timeout,
+                   limits=sock.limits(), heartbeat_timeout=sock.heartbeat_timeout)
+
+    def alive(self, now: float) -> bool:
+        """The socket thread turned within heartbeat_timeout of ``now`` (time.monotonic seconds)."""
+        return self._server.alive(now, self.heartbeat_timeout)
 
     def handle(self, req: dict) -> dict:
         self.requests += 1
@@ -49,6 +68,7 @@ class ControlServer:
             snap["loop"] = self.loop_stats.status()
         if self.extra is not None:
             snap.update(self.extra())
+        snap["socket"] = self._server.status()
         return snap
 
     def start(self) -> ControlServer:

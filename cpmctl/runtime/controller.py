@@ -24,6 +24,7 @@ import logging
 import math
 import queue
 import threading
+import time
 
 import numpy as np
 
@@ -53,17 +54,26 @@ log = logging.getLogger("cpmctl.controller")
 
 JOG_LIMIT_MARGIN = 0.01  # rad: a jog stops this far inside the soft joint limits
 SINGULAR_FLAGS = CL.F_SINGULAR | CL.F_CENTRE | CL.F_AUTHORITY
+TAKEN_REPLY_WAIT = 0.1  # s: a command the loop took is answered within that cycle; this is the margin
+
+
+# the life of a posted command; every change is made under _Pending.lock, so exactly one of the
+# loop (TAKEN, EXPIRED) and the waiting thread (CANCELLED) decides what happened to it
+PENDING, TAKEN, EXPIRED, CANCELLED = range(4)
 
 
 class _Pending:
-    """A command posted by another thread, answered by the loop (a tiny future)."""
+    """A command posted by another thread, answered by the loop (a tiny future with a deadline)."""
 
-    __slots__ = ("command", "event", "reply")
+    __slots__ = ("command", "deadline", "event", "reply", "state", "lock")
 
-    def __init__(self, command: Command):
+    def __init__(self, command: Command, deadline: float = math.inf):
         self.command = command
+        self.deadline = deadline  # time.monotonic() by which the loop must take it, or drop it
         self.event = threading.Event()
         self.reply: dict | None = None
+        self.state = PENDING
+        self.lock = threading.Lock()
 
 
 class Controller(ModeActions):
@@ -146,13 +156,26 @@ class Controller(ModeActions):
         return self.apply(cmd, self.now)
 
     def post(self, cmd: Command, timeout: float = 1.0) -> dict:
-        """From another thread: hand a parsed command to the loop and wait for its answer."""
-        p = _Pending(cmd)
+        """From another thread: hand a parsed command to the loop and wait for its answer.
+
+        The command carries its deadline (now + ``timeout``). It is carried out and acknowledged,
+        or never carried out: the loop drops one it finds past its deadline, and a waiter that
+        times out withdraws it first, so a "not carried out" reply is always true."""
+        p = _Pending(cmd, time.monotonic() + timeout)
         self.inbox.put(p)
-        if not p.event.wait(timeout):
-            return {"ok": False, "error": f"{cmd.name}: the control loop did not answer within {timeout:g} s",
-                    "kind": "refused"}
-        return p.reply or {"ok": False, "error": "no reply", "kind": "refused"}
+        if p.event.wait(timeout):
+            return p.reply or {"ok": False, "error": f"{cmd.name}: no reply", "kind": "refused"}
+        with p.lock:
+            if p.state == PENDING:
+                p.state = CANCELLED  # the loop will skip it
+        if p.state == CANCELLED:
+            return {"ok": False, "kind": "expired",
+                    "error": f"{cmd.name}: not carried out: the control loop did not take it within {timeout:g} s"}
+        # the loop took it (or dropped it) in the same instant: its answer follows within a cycle
+        if p.event.wait(TAKEN_REPLY_WAIT):
+            return p.reply or {"ok": False, "error": f"{cmd.name}: no reply", "kind": "refused"}
+        return {"ok": False, "kind": "unknown",
+                "error": f"{cmd.name}: the control loop took it but has not answered; check status"}
 
     def _drain(self, now: float) -> None:
         inbox = self.inbox
@@ -161,6 +184,17 @@ class Controller(ModeActions):
                 p = inbox.get_nowait()
             except queue.Empty:
                 return
+            with p.lock:
+                if p.state != PENDING:
+                    continue  # withdrawn by its waiter: never carried out
+                late = time.monotonic() - p.deadline
+                p.state = EXPIRED if late > 0.0 else TAKEN
+            if p.state == EXPIRED:
+                p.reply = {"ok": False, "kind": "expired",
+                           "error": f"{p.command.name}: not carried out: it reached the control loop "
+                                    f"{late * 1e3:.0f} ms after its deadline"}
+                p.event.set()
+                continue
             try:
                 p.reply = self.apply(p.command, now)
             except Exception as err:  # noqa: BLE001 - never let a command kill the loop

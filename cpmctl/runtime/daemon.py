@@ -9,7 +9,9 @@ device or the socket -> exit 1), and READY=1 only at the end:
   4. control socket listening (mode 0660), flight recorder and telemetry ready;
   5. optional SCHED_FIFO / affinity / mlockall (warnings, never fatal);
   6. READY=1, then the fixed-rate loop. WATCHDOG=1 is sent (at half the WATCHDOG_USEC interval)
-     only while the loop keeps its deadlines; STATUS= tells the mode.
+     only while the loop keeps its deadlines AND the control socket's thread turns (its heartbeat,
+     ``socket.heartbeat_timeout``); STATUS= tells the mode. A dead command path (nobody could send
+     stop or estop) ends in a controlled stop, 0 V + DISABLE, exit 1.
 
 SIGTERM / SIGINT: a controlled stop (path speed ramps to 0 -> HOLD), then 0 V and firmware
 DISABLE, then exit 0. An exception inside a cycle sends 0 V + DISABLE and exits 1.
@@ -93,6 +95,7 @@ class Daemon:
         self.loop: FixedRateLoop | None = None
         self.rt_report = None
         self.stop_signal = 0
+        self.stop_why = ""  # what began the controlled stop: a signal's name, or the dead command path
         self._phase = 0  # 0 running, 1 controlled stop, 2 disabled, leaving
         self._phase_until = 0.0
         self._last_mode_count = -1
@@ -115,7 +118,8 @@ class Daemon:
                  describe_transport(rt.transport))
         self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us)
         self.ctl.timing = self.loop.timing
-        self.server = ControlServer(self.ctl, rt.socket.path, self.loop.stats, extra=self._extra_status).start()  # 4
+        self.server = ControlServer.from_config(self.ctl, rt.socket, self.loop.stats,  # 4
+                                                extra=self._extra_status).start()
         log.info("control socket %s", rt.socket.path)
         self._open_telemetry(rt)
         r = rt.loop.realtime  # 5
@@ -127,13 +131,9 @@ class Daemon:
     def _open_recorder(self, rt: RuntimeSections) -> None:
         if not rt.recorder.enabled:
             return
-        from cpmctl.runtime.recorder import FlightRecorder
+        from cpmctl.runtime.recorder import FlightRecorder, check_writable
 
-        try:
-            os.makedirs(rt.state_dir, exist_ok=True)
-        except OSError as err:
-            log.warning("flight recorder disabled: cannot create state_dir %s: %s", rt.state_dir, err.strerror)
-            return
+        check_writable(rt.state_dir)  # RecorderError -> one line, exit 1: not at the first fault
         self.recorder = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz, state_dir=rt.state_dir)
 
     def _open_telemetry(self, rt: RuntimeSections) -> None:
@@ -145,6 +145,7 @@ class Daemon:
         paths = session_paths(tc.directory or os.path.join(rt.state_dir, "telemetry"), tc.formats)
         self.telemetry = TelemetryWriter(csv_path=paths.get("csv"), mcap_path=paths.get("mcap"),
                                          queue_size=tc.queue_size, decimation=tc.decimation,
+                                         max_file_bytes=tc.max_file_bytes,
                                          epoch_offset_s=time.time() - time.monotonic()).start()
         self.ctl.telemetry = self.telemetry
         log.info("telemetry: %s", ", ".join(str(p) for p in paths.values()))
@@ -178,12 +179,18 @@ class Daemon:
         ctl = self.ctl
         now = tm.deadline_ns * 1e-9
         try:
-            if self.stop_signal and self._phase == 0:
-                self._begin_stop(now)
+            command_path = self.server.alive(now)
+            if self._phase == 0 and (self.stop_signal or not command_path):
+                if not self.stop_signal:  # nobody can send stop or estop any more: stop the arm ourselves
+                    log.error("the control socket thread has not turned for %g s: controlled stop, then exit 1",
+                              self.server.heartbeat_timeout)
+                    self.exit_code = 1
+                self._begin_stop(now, signal.Signals(self.stop_signal).name if self.stop_signal
+                                 else "control socket dead")
             ctl.cycle(now)
             if self._phase == 1 and (ctl.modes.mode in (Mode.HOLD, Mode.DISABLED, Mode.FAULT)
                                      or now >= self._phase_until):
-                ctl.shutdown_output(f"{signal.Signals(self.stop_signal).name}: shutting down", now)
+                ctl.shutdown_output(f"{self.stop_why}: shutting down", now)
                 self._phase = 2
                 self._phase_until = now + EXIT_CYCLES * self.loop.period
             elif self._phase == 2 and now >= self._phase_until:
@@ -194,15 +201,16 @@ class Daemon:
             self._emergency()
             self.exit_code = 1
             return False
-        healthy = tm.consecutive_misses < max(1, self.rt.loop.max_consecutive_misses // 2)
+        # WATCHDOG=1 only while both the loop keeps its deadlines and the command path turns
+        healthy = tm.consecutive_misses < max(1, self.rt.loop.max_consecutive_misses // 2) and command_path
         self.pinger.maybe_ping(now, healthy)
         if ctl.modes.count != self._last_mode_count:
             self._last_mode_count = ctl.modes.count
             self.notifier.status(self._status_line())
         return True
 
-    def _begin_stop(self, now: float) -> None:
-        name = signal.Signals(self.stop_signal).name
+    def _begin_stop(self, now: float, name: str) -> None:
+        self.stop_why = name
         log.info("%s: controlled stop", name)
         self.notifier.stopping(f"{name}: controlled stop")
         ctl = self.ctl

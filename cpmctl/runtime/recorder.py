@@ -114,7 +114,9 @@ class FlightRecorder:
         self._idle = threading.Event()  # set: no job is being written
         self._idle.set()
         self._writer: threading.Thread | None = None
+        self.leftovers_removed = 0  # partial .tmp files of failed (or interrupted) dumps, deleted
         if self.state_dir is not None:
+            self.leftovers_removed += remove_leftovers(self.state_dir)  # from a crash before this start
             self._start_writer()  # now, not on the fault cycle (starting a thread waits for it)
         self.dumps_written = 0
         self.dumps_skipped = 0  # triggers while a dump was still pending or being written
@@ -217,6 +219,7 @@ class FlightRecorder:
             except (OSError, CpmError) as err:
                 self.last_error = str(err)
                 log.error("flight recorder: dump %s failed: %s", meta["name"], err)
+                self.leftovers_removed += remove_leftovers(state_dir)  # e.g. a partial .npz.tmp (disk full)
             finally:
                 self._idle.set()
 
@@ -274,6 +277,7 @@ class FlightRecorder:
             "dumps_skipped": self.dumps_skipped,
             "last_dump": None if self.last_dump is None else str(self.last_dump),
             "last_error": self.last_error,
+            "leftovers_removed": self.leftovers_removed,
         }
 
 
@@ -321,6 +325,50 @@ def write_dump(state_dir: str | os.PathLike, name: str, rows: np.ndarray, meta: 
         raise RecorderError(f"flight recorder: cannot write {npz}: {err.strerror or err}") from None
     prune(state_dir, max_dumps)
     return npz
+
+
+def remove_leftovers(state_dir: str | os.PathLike) -> int:
+    """Delete the ``.<name>.npz.tmp`` / ``.<name>.json.tmp`` a failed or interrupted dump left in
+    ``<state_dir>/flight``; returns how many. Only the writer thread writes there, and it calls this
+    when it is not writing, so no dump in progress is touched."""
+    folder = flight_dir(state_dir)
+    n = 0
+    try:
+        leftovers = [p for p in folder.glob(".*.tmp") if p.is_file()]
+    except OSError:
+        return 0
+    for p in leftovers:
+        try:
+            p.unlink()
+            n += 1
+        except FileNotFoundError:
+            pass
+        except OSError as err:
+            log.warning("flight recorder: cannot remove leftover %s: %s", p, err.strerror or err)
+    if n:
+        log.warning("flight recorder: removed %d leftover temporary file(s) in %s", n, folder)
+    return n
+
+
+def check_writable(state_dir: str | os.PathLike) -> Path:
+    """Create ``<state_dir>/flight`` and write, sync and delete a probe file there; RecorderError
+    naming the directory and the reason otherwise. Run at daemon start: a dump that fails at the
+    first fault is the one that mattered."""
+    folder = flight_dir(state_dir)
+    probe = folder / f".write-probe-{os.getpid()}.tmp"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with open(probe, "wb") as fh:
+            fh.write(b"cpmctl\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        probe.unlink()
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+        raise RecorderError(f"state_dir {state_dir}: cannot write flight-recorder dumps in {folder}: "
+                            f"{err.strerror or err}") from None
+    return folder
 
 
 def _jsonable(o: object) -> object:

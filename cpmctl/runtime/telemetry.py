@@ -99,6 +99,7 @@ class TelemetryWriter:
         lossless: bool = False,
         epoch_offset_s: float = 0.0,
         topic: str = TOPIC,
+        max_file_bytes: int = 0,
     ):
         if csv_path is None and mcap_path is None:
             raise TelemetryError("telemetry: give csv_path and/or mcap_path")
@@ -113,6 +114,7 @@ class TelemetryWriter:
         self.lossless = bool(lossless)
         self.epoch_offset_s = float(epoch_offset_s)
         self.topic = topic
+        self.max_file_bytes = int(max_file_bytes)  # rotate a file at this size (0 = never)
         self.offered = 0  # records given to offer()
         self.queued = 0  # records written to the pipe
         self.dropped = 0  # records lost: queue full, or the writer gone
@@ -147,6 +149,8 @@ class TelemetryWriter:
             repr(self.epoch_offset_s),
             "--topic",
             self.topic,
+            "--max-bytes",
+            str(self.max_file_bytes),
         ]
         if self.csv_path is not None:
             args += ["--csv", str(self.csv_path)]
@@ -273,15 +277,35 @@ def _read_status(fd: int, timeout: float) -> str:
 
 
 # --- the writer process ------------------------------------------------------------------------------
-class _Sinks:
-    """The files: CSV text and/or an MCAP writer. Pure file I/O over record.py's formatting."""
+def previous_path(path: str) -> str:
+    """Where a rotated file goes: ``run.csv`` -> ``run.1.csv`` (one older generation is kept)."""
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}.1{p.suffix}"))
 
-    def __init__(self, csv_path: str | None, mcap_path: str | None, epoch_offset_s: float, topic: str):
+
+class _Sinks:
+    """The files: CSV text and/or an MCAP writer. Pure file I/O over record.py's formatting.
+
+    With ``max_bytes`` > 0 a file that reaches that size is rotated: it becomes ``<stem>.1<ext>``
+    (replacing the older one) and a new file starts, so each format holds at most ~2 * max_bytes
+    on disk (without a bound, CSV at 1 kHz is ~389 bytes a row: ~34 GB a day)."""
+
+    def __init__(self, csv_path: str | None, mcap_path: str | None, epoch_offset_s: float, topic: str,
+                 max_bytes: int = 0):
+        self.rows = 0
+        self.rotations = 0
+        self.max_bytes = max_bytes
+        self._paths = (csv_path, mcap_path)
+        self._topic = topic
+        self._offset_ns = int(round(epoch_offset_s * 1e9))
+        self._open()
+
+    def _open(self) -> None:
+        csv_path, mcap_path = self._paths
+        topic = self._topic
         self._csv = None
         self._mcap_fh = None
         self._mcap = None
-        self.rows = 0
-        self._offset_ns = int(round(epoch_offset_s * 1e9))
         if csv_path:
             self._csv = open(csv_path, "w", encoding="ascii", newline="")  # noqa: SIM115 - closed in close()
             self._csv.write(rec.csv_header())
@@ -309,6 +333,25 @@ class _Sinks:
                     sequence=int(row[rec.R_CYCLE]) & 0xFFFFFFFF,
                 )
         self.rows += rows.shape[0]
+        if self.max_bytes and self.size() >= self.max_bytes:
+            self.rotate()
+
+    def size(self) -> int:
+        """Bytes in the largest current file (MCAP: written so far; a chunk is at most 256 KiB more)."""
+        n = 0
+        if self._csv is not None:
+            n = self._csv.tell()
+        if self._mcap_fh is not None:
+            n = max(n, self._mcap_fh.tell())
+        return n
+
+    def rotate(self) -> None:
+        self.close()
+        for p in self._paths:
+            if p:
+                os.replace(p, previous_path(p))
+        self.rotations += 1
+        self._open()
 
     def flush(self) -> None:
         if self._csv is not None:
@@ -339,12 +382,13 @@ def writer_main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mcap")
     ap.add_argument("--epoch-offset", type=float, default=0.0)
     ap.add_argument("--topic", default=TOPIC)
+    ap.add_argument("--max-bytes", type=int, default=0)
     a = ap.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the daemon, which closes the pipe
     signal.signal(signal.SIGTERM, _on_sigterm)
     _become_background()
     try:
-        sinks = _Sinks(a.csv, a.mcap, a.epoch_offset, a.topic)
+        sinks = _Sinks(a.csv, a.mcap, a.epoch_offset, a.topic, a.max_bytes)
     except (OSError, ImportError) as err:
         os.write(a.status_fd, f"cannot open output: {err}\n".encode())
         return 2
