@@ -149,6 +149,18 @@ transport:                     # overridable: cpmctl daemon --transport --port -
 
 socket:
   path: /run/cpmctl/control.sock   # Unix socket, mode 0660 (systemd RuntimeDirectory=cpmctl); --socket overrides
+  # Bounds that keep stop / estop reachable whatever a client does (docs/control-socket.md):
+  max_clients: 64              # open connections; a new one sheds the oldest idle one
+  max_line: 4096               # bytes per request line (a real request is < 200)
+  max_brackets: 16             # '[' + '{' per line, outside strings: the nesting bound
+  max_digits: 20               # longest digit run per line (17 significant digits make any double)
+  max_output: 262144           # bytes of replies queued for a client that does not read; then dropped
+  client_rate: 100.0           # requests/s per connection (a faster client is read later, not refused)
+  client_burst: 50.0
+  total_rate: 1000.0           # requests/s over all connections; exact stop / estop lines are exempt
+  total_burst: 200.0
+  reply_timeout: 0.5           # s: a command the loop has not taken by then is dropped, and the reply says so
+  heartbeat_timeout: 1.0       # s: socket thread silent this long -> no WATCHDOG=1, controlled stop, exit 1
 
 state_dir: /var/lib/cpmctl     # flight-recorder dumps (flight/) and telemetry (systemd StateDirectory=cpmctl)
 
@@ -158,6 +170,7 @@ telemetry:
   formats: csv                 # csv and/or mcap (mcap needs the optional package)
   decimation: 1
   queue_size: 4096
+  max_file_bytes: 1073741824   # rotate a file at 1 GiB (one older kept); CSV at 1 kHz is ~1.4 GB an hour
 
 recorder:                      # flight recorder, dumped on every fault
   enabled: true

@@ -310,14 +310,13 @@ class JsonLineServer:
             line = bytes(buf[:i])
             if not is_stop_line(line):
                 now = self.clock()
-                ready = max(conn.bucket.ready_at(now), total.ready_at(now))
-                if ready > now:
-                    conn.paused_until = ready
+                if not (conn.bucket.available(now) and total.available(now)):
+                    conn.paused_until = max(conn.bucket.ready_at(now), total.ready_at(now))
                     self._paused.add(conn)
                     self.counters["rate_paused"] += 1
                     return
-                conn.bucket.take(now)
-                total.take(now)
+                conn.bucket.spend()
+                total.spend()
             del buf[: i + 1]
             self._send(conn, self._handle_line(line))
 
@@ -406,7 +405,7 @@ class JsonLineClient:
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         self._sock.settimeout(timeout)
         try:
-            self._sock.connect(path)
+            self._connect(path, timeout)
         except FileNotFoundError:
             self._sock.close()
             raise SocketUnavailable(f"{path}: no such socket (is the daemon or emulator running?)") from None
@@ -417,6 +416,19 @@ class JsonLineClient:
             self._sock.close()
             raise SocketUnavailable(f"{path}: cannot connect: {err.strerror or err}") from None
         self._buf = b""
+
+    def _connect(self, path: str, timeout: float) -> None:
+        """connect(); a Unix socket whose listen backlog is full answers EAGAIN at once instead of
+        waiting (a busy or attacked server): retry until ``timeout``."""
+        t_end = time.monotonic() + timeout
+        while True:
+            try:
+                self._sock.connect(path)
+                return
+            except BlockingIOError:
+                if time.monotonic() >= t_end:
+                    raise OSError(errno.EAGAIN, f"listen backlog full for {timeout:g} s") from None
+                time.sleep(0.005)
 
     def request(self, obj: dict) -> dict:
         try:

@@ -63,9 +63,12 @@ def is_stop_line(line: bytes) -> bool:
 
 
 class TokenBucket:
-    """``rate`` tokens per second, at most ``burst`` stored; ``take(now)`` spends one if there is one."""
+    """``rate`` tokens per second, at most ``burst`` stored. ``take(now)`` spends one if there is one;
+    ``available`` / ``spend`` do the same in two steps (to spend from two buckets or neither)."""
 
     __slots__ = ("rate", "burst", "tokens", "stamp")
+
+    EPS = 1e-9  # a token short by less than this (float round-off of the refill) counts as whole
 
     def __init__(self, rate: float, burst: float, now: float):
         self.rate = float(rate)
@@ -78,14 +81,21 @@ class TokenBucket:
             self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
             self.stamp = now
 
-    def take(self, now: float) -> bool:
+    def available(self, now: float) -> bool:
         self._fill(now)
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
+        return self.tokens >= 1.0 - self.EPS
+
+    def spend(self) -> None:
+        self.tokens = max(0.0, self.tokens - 1.0)
+
+    def take(self, now: float) -> bool:
+        if self.available(now):
+            self.spend()
             return True
         return False
 
     def ready_at(self, now: float) -> float:
-        """The time at which one token will be available (``now`` if one is)."""
-        self._fill(now)
-        return now if self.tokens >= 1.0 else now + (1.0 - self.tokens) / self.rate
+        """When one token will be available: ``now`` if one is, else strictly later than ``now``."""
+        if self.available(now):
+            return now
+        return now + max((1.0 - self.tokens) / self.rate, 1e-6)

@@ -3,7 +3,8 @@
 Start-up, each step failing with one clear error line (ConfigError -> exit 2, anything about the
 device or the socket -> exit 1), and READY=1 only at the end:
 
-  1. config valid (controller.yaml with every section, and the model it names);
+  1. config valid (controller.yaml with every section, and the model it names); the state
+     directory writable (the flight recorder's dumps; else one line, exit 1);
   2. every numba kernel compiled or loaded from the cache (:mod:`.warmup`);
   3. transport open; version handshake; firmware watchdog configured; first fresh encoder frame;
   4. control socket listening (mode 0660), flight recorder and telemetry ready;
@@ -105,6 +106,10 @@ class Daemon:
     def start(self) -> None:
         control, rt = load_config(self.config_path, self.overrides)  # 1
         self.rt = rt
+        if rt.recorder.enabled:  # before anything slow: a dump that fails at the first fault is the one that mattered
+            from cpmctl.runtime.recorder import check_writable
+
+            check_writable(rt.state_dir)  # RecorderError: one line, exit 1
         self.notifier.status("compiling control kernels")
         log.info("numba kernels ready in %.2f s", warm_up(control))  # 2
         self._open_recorder(rt)
@@ -131,9 +136,8 @@ class Daemon:
     def _open_recorder(self, rt: RuntimeSections) -> None:
         if not rt.recorder.enabled:
             return
-        from cpmctl.runtime.recorder import FlightRecorder, check_writable
+        from cpmctl.runtime.recorder import FlightRecorder
 
-        check_writable(rt.state_dir)  # RecorderError -> one line, exit 1: not at the first fault
         self.recorder = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz, state_dir=rt.state_dir)
 
     def _open_telemetry(self, rt: RuntimeSections) -> None:
