@@ -157,8 +157,8 @@ socket:
   max_output: 262144           # bytes of replies queued for a client that does not read; then dropped
   client_rate: 100.0           # requests/s per connection (a faster client is read later, not refused)
   client_burst: 50.0
-  total_rate: 1000.0           # requests/s over all connections; exact stop / estop lines are exempt
-  total_burst: 200.0
+  cpu_share: 0.02              # of one core for the socket thread (its GIL share); exact stop / estop exempt
+  cpu_burst: 0.02              # s of CPU it may spend ahead of that
   reply_timeout: 0.5           # s: a command the loop has not taken by then is dropped, and the reply says so
   heartbeat_timeout: 1.0       # s: socket thread silent this long -> no WATCHDOG=1, controlled stop, exit 1
 

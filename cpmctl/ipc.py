@@ -27,7 +27,7 @@ from collections.abc import Callable
 from typing import Any
 
 from cpmctl.errors import CommandError, TransportError
-from cpmctl.ipc_guard import Limits, TokenBucket, check_line, is_stop_line
+from cpmctl.ipc_guard import CpuBudget, Limits, TokenBucket, check_line, is_stop_line
 
 log = logging.getLogger("cpmctl.ipc")
 
@@ -36,6 +36,8 @@ LISTEN_BACKLOG = 128  # pending connects the kernel holds while the thread is bu
 ACCEPT_BATCH = 16  # accepts per turn (< max_clients: a new client is read before it could be shed)
 ACCEPT_BACKOFF = 0.05  # s: accept paused after an error it could not shed its way out of
 HEARTBEAT_EVERY = 0.1  # s: the longest select wait, so the heartbeat moves while idle
+MAX_THROTTLE = 0.01  # s: in CPU debt the thread sleeps up to this per turn (an estop waits at most that)
+MIN_PAUSE = 0.01  # s: a rate-paused client is read again no sooner (fewer wake-ups, fewer GIL hand-offs)
 
 
 class SocketUnavailable(TransportError):
@@ -70,19 +72,23 @@ class JsonLineServer:
       * a reply is queued in a bounded per-client buffer and sent as the client reads: a client
         that never reads is dropped when its buffer is full, and never delays anyone else;
       * each line is checked by :func:`cpmctl.ipc_guard.check_line` before ``json.loads``;
-      * per-connection and total token buckets: a client over its rate is not read until it has a
-        token again (backpressure, not refusal); exact ``estop`` / ``stop`` lines skip both buckets;
+      * a per-connection token bucket: a client over its rate is not read until it has a token
+        again (backpressure, not refusal); and a CPU budget for the thread (each turn's
+        ``thread_time`` is charged): in debt it answers only stop lines and sleeps up to 10 ms a turn,
+        so its share of the GIL stays near ``limits.cpu_share``; exact ``estop`` / ``stop`` lines
+        skip both;
       * ``heartbeat`` is the monotonic time of the thread's last turn (at least every 0.1 s unless a
         handler is running): :meth:`alive` tells a watchdog whether the command path still turns.
     """
 
     def __init__(self, path: str, handler: Handler, mode: int = 0o660, limits: Limits | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, cpu_clock: Callable[[], float] = time.thread_time):
         self.path = path
         self.handler = handler
         self.mode = mode
         self.limits = limits or Limits()
         self.clock = clock
+        self.cpu_clock = cpu_clock
         self._sel = selectors.DefaultSelector()
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
@@ -91,11 +97,11 @@ class JsonLineServer:
         self._paused: set[_Conn] = set()
         self._accept_resume: float | None = None  # accept backed off (EMFILE) until then
         self._stopping = False
-        self._total: TokenBucket | None = None
+        self._budget: CpuBudget | None = None
         self.heartbeat = clock()
         self.errors = 0  # handler bugs and contained server errors
         self.counters = {"accepted": 0, "shed": 0, "dropped_slow": 0, "refused_lines": 0, "rate_paused": 0,
-                         "accept_errors": 0, "server_errors": 0}
+                         "accept_errors": 0, "server_errors": 0, "throttled_turns": 0}
 
     def start(self) -> JsonLineServer:
         if os.path.exists(self.path) or os.path.islink(self.path):
@@ -119,7 +125,7 @@ class JsonLineServer:
         sock.setblocking(False)
         self._sock = sock
         lim = self.limits
-        self._total = TokenBucket(lim.total_rate, lim.total_burst, self.clock())
+        self._budget = CpuBudget(lim.cpu_share, lim.cpu_burst, self.clock())
         self._sel.register(sock, selectors.EVENT_READ, "accept")
         self._sel.register(self._stop_r, selectors.EVENT_READ, "stop")
         self.heartbeat = self.clock()
@@ -163,15 +169,27 @@ class JsonLineServer:
 
     # --- the server thread ---------------------------------------------------------------------
     def _serve(self) -> None:
+        cpu = self.cpu_clock
         while not self._stopping:
             self.heartbeat = self.clock()
+            t_cpu = cpu()
             try:
                 self._turn()
+                self._throttle(cpu() - t_cpu)
             except Exception:  # noqa: BLE001 - contained: the command path must outlive any bug
                 self.errors += 1
                 self.counters["server_errors"] += 1
                 log.exception("control socket: error in the server loop (contained)")
                 time.sleep(0.01)  # no busy loop if it repeats
+
+    def _throttle(self, cost: float) -> None:
+        """Charge this turn's CPU time; in debt, give the GIL and the CPU away for a while."""
+        budget = self._budget
+        budget.charge(cost)
+        wait = budget.debt_time(self.clock())
+        if wait > 0.0:
+            self.counters["throttled_turns"] += 1
+            time.sleep(min(wait, MAX_THROTTLE))
 
     def _turn(self) -> None:
         now = self.clock()
@@ -209,6 +227,7 @@ class JsonLineServer:
             c.paused_until = None
             if c.sock in self._conns:
                 self._process(c)
+            if c.sock in self._conns:  # _process may have dropped it
                 self._watch(c)
 
     def _accept_some(self) -> None:
@@ -294,7 +313,7 @@ class JsonLineServer:
     def _process(self, conn: _Conn) -> None:
         """Answer the complete lines in ``conn``'s buffer while its rate allows."""
         buf = conn.inbuf
-        total = self._total
+        budget = self._budget
         while conn.sock in self._conns and not conn.closing:
             i = buf.find(b"\n")
             if i < 0:
@@ -310,13 +329,12 @@ class JsonLineServer:
             line = bytes(buf[:i])
             if not is_stop_line(line):
                 now = self.clock()
-                if not (conn.bucket.available(now) and total.available(now)):
-                    conn.paused_until = max(conn.bucket.ready_at(now), total.ready_at(now))
+                if not (conn.bucket.available(now) and budget.available(now)):
+                    conn.paused_until = max(conn.bucket.ready_at(now), now + budget.debt_time(now), now + MIN_PAUSE)
                     self._paused.add(conn)
                     self.counters["rate_paused"] += 1
                     return
                 conn.bucket.spend()
-                total.spend()
             del buf[: i + 1]
             self._send(conn, self._handle_line(line))
 

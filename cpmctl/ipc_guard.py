@@ -12,6 +12,9 @@ deep nesting recurses until ``RecursionError``. Each bound below caps one of tho
 * ``max_digits``      the longest run of digits outside strings: bounds every integer's size
                       (no SI value a command takes needs more than 17 significant digits).
 
+After parsing, what bounds the thread's share of the GIL is :class:`CpuBudget`: the server charges
+each turn's CPU time (``time.thread_time``) and, in debt, answers only exact stop / estop lines.
+
 See docs/control-socket.md for the value of each limit and why.
 """
 
@@ -38,8 +41,8 @@ class Limits:
     max_output: int = 256 * 1024  # bytes queued for one client that does not read: then dropped
     client_rate: float = 100.0  # requests/s per connection (token bucket) ...
     client_burst: float = 50.0  # ... and its depth
-    total_rate: float = 1000.0  # requests/s over all connections ...
-    total_burst: float = 200.0  # ... and its depth
+    cpu_share: float = 0.02  # of one core: the server thread's CPU time, all clients together ...
+    cpu_burst: float = 0.02  # s of CPU it may spend ahead of that share
 
 
 def check_line(line: bytes, limits: Limits) -> str | None:
@@ -99,3 +102,33 @@ class TokenBucket:
         if self.available(now):
             return now
         return now + max((1.0 - self.tokens) / self.rate, 1e-6)
+
+
+class CpuBudget:
+    """A token bucket of CPU seconds: refills at ``share`` s per s up to ``burst`` s; ``charge(cost)``
+    spends (down to a debt of at most ``burst``, so recovery after an attack takes <= 2 burst / share)."""
+
+    __slots__ = ("share", "burst", "tokens", "stamp")
+
+    def __init__(self, share: float, burst: float, now: float):
+        self.share = float(share)
+        self.burst = float(burst)
+        self.tokens = float(burst)
+        self.stamp = now
+
+    def _fill(self, now: float) -> None:
+        if now > self.stamp:
+            self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.share)
+            self.stamp = now
+
+    def available(self, now: float) -> bool:
+        self._fill(now)
+        return self.tokens > 0.0
+
+    def charge(self, cost: float) -> None:
+        self.tokens = max(-self.burst, self.tokens - max(0.0, cost))
+
+    def debt_time(self, now: float) -> float:
+        """Seconds until the budget is positive again (0 if it is)."""
+        self._fill(now)
+        return 0.0 if self.tokens > 0.0 else (1e-6 - self.tokens) / self.share

@@ -266,34 +266,58 @@ def test_item3_a_big_number_line_is_refused_without_being_parsed(tmp_path, monke
         assert read_lines(s, 1)[0]["ok"] is True and parsed == [17]
 
 
-def test_item3_a_flood_is_read_at_the_rate_limit_and_estop_skips_it(tmp_path):
+def test_item3_a_flood_is_read_at_the_per_client_rate(tmp_path):
     """Reproduces item 3's flood: ~5000 status requests a second were all parsed and answered on
-    the loop's GIL. On a frozen clock the server answers exactly client_burst lines of a flood,
-    then stops reading that client (backpressure) until tokens come; the total bucket caps all
-    clients together; an exact estop line on a new connection is answered even then."""
+    the loop's GIL. On a frozen clock the server answers exactly client_burst lines of each flood,
+    then stops reading that client (backpressure) until tokens come: client_rate * dt more each."""
     clock = FakeClock()
-    lim = Limits(client_rate=100.0, client_burst=10.0, total_rate=200.0, total_burst=25.0)
+    lim = Limits(client_rate=100.0, client_burst=10.0)
     path = str(tmp_path / "s.sock")
-    with JsonLineServer(path, handler, limits=lim, clock=clock) as srv:
+    with JsonLineServer(path, handler, limits=lim, clock=clock, cpu_clock=lambda: 0.0) as srv:
         flood = [raw(path) for _ in range(3)]
         try:
             for s in flood:
                 s.sendall(b'{"cmd": "status"}\n' * 500)
-            counts = [replies_within(s, 0.5) for s in flood]
-            assert sum(counts) == 25 and max(counts) <= 10  # the total bucket, then the per-client one
-            with raw(path) as fresh:
-                fresh.sendall(b'{"cmd": "status"}\n')
-                assert replies_within(fresh, 0.3) == 0  # no token left anywhere: it waits
-                with raw(path) as op:
-                    op.sendall(b'{"cmd": "estop"}\n')
-                    assert read_lines(op, 1, timeout=5.0) == [{"cmd": "estop", "ok": True}]
-                clock.t += 0.05  # 10 more tokens in the total bucket, 5 per client
-                more = replies_within(fresh, 0.5) + sum(replies_within(s, 0.5) for s in flood)
-                assert more == 10
-            assert srv.counters["rate_paused"] >= 3
+            assert [replies_within(s, 0.5) for s in flood] == [10, 10, 10]
+            clock.t += 0.05  # 5 more tokens per client
+            assert [replies_within(s, 0.5) for s in flood] == [5, 5, 5]
+            assert srv.counters["rate_paused"] >= 6
         finally:
             for s in flood:
                 s.close()
+
+
+class FakeCpu:
+    """thread_time() of a server whose every turn costs ``step`` s of CPU (a flood it cannot keep up with)."""
+
+    def __init__(self, step):
+        self.t, self.step = 0.0, step
+
+    def __call__(self):
+        self.t += self.step / 2  # called at the start and the end of each turn
+        return self.t
+
+
+def test_item3_in_cpu_debt_only_stop_lines_are_answered(tmp_path):
+    """The CPU budget bounds the socket thread's share of the GIL whatever the request mix: once
+    its turns have cost more than cpu_burst beyond cpu_share, a status on a new connection waits,
+    an exact estop line is answered at once, and the status is answered when the budget refills."""
+    clock = FakeClock()
+    lim = Limits(cpu_share=0.05, cpu_burst=0.02)
+    path = str(tmp_path / "s.sock")
+    with JsonLineServer(path, handler, limits=lim, clock=clock, cpu_clock=FakeCpu(0.01)) as srv:
+        deadline = time.monotonic() + 5.0
+        while srv.counters["throttled_turns"] == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)  # idle turns of 10 ms "CPU" each: in debt after a few
+        assert srv.counters["throttled_turns"] > 0
+        with raw(path) as waiting:
+            waiting.sendall(b'{"cmd": "status"}\n')
+            assert replies_within(waiting, 0.3) == 0
+            with raw(path) as op:
+                op.sendall(b'{"cmd": "estop"}\n')
+                assert read_lines(op, 1, timeout=5.0) == [{"cmd": "estop", "ok": True}]
+            clock.t += 1.0  # the budget refills (debt is capped at cpu_burst)
+            assert read_lines(waiting, 1, timeout=5.0) == [{"cmd": "status", "ok": True}]
 
 
 # --- item 8 at the socket ---------------------------------------------------------------------------

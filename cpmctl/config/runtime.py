@@ -220,9 +220,13 @@ class SocketConfig:
     client_rate: float = param(unit="1/s", default=Limits.client_rate, rule=between(1.0, 10000.0),
                                doc="requests per second per connection (a faster client is read later)")
     client_burst: float = param(default=Limits.client_burst, rule=between(1.0, 10000.0))
-    total_rate: float = param(unit="1/s", default=Limits.total_rate, rule=between(1.0, 10000.0),
-                              doc="requests per second over all connections (exact stop/estop lines are exempt)")
-    total_burst: float = param(default=Limits.total_burst, rule=between(1.0, 10000.0))
+    cpu_share: float = param(
+        default=Limits.cpu_share, rule=between(0.005, 0.5),
+        doc="fraction of one core the socket thread may use (its GIL share next to the loop); in debt it "
+            "answers only exact stop / estop lines",
+    )
+    cpu_burst: float = param(unit="s", default=Limits.cpu_burst, rule=between(0.001, 1.0),
+                             doc="CPU seconds it may spend ahead of cpu_share")
     reply_timeout: float = param(
         unit="s", default=0.5, rule=between(0.01, 5.0),
         doc="a command the loop has not taken by then is not carried out, and the reply says so",
@@ -237,8 +241,6 @@ class SocketConfig:
         return Limits(**{k: getattr(self, k) for k in Limits.__dataclass_fields__})
 
     def _check(self, err: Err) -> None:
-        if self.client_rate > self.total_rate:
-            err("client_rate", f"must not exceed total_rate ({self.total_rate:g}), got {self.client_rate:g}")
         # the thread waits up to reply_timeout (+ 0.1 s for a command the loop took) in one turn
         if self.heartbeat_timeout < self.reply_timeout + 0.2:
             err("heartbeat_timeout", f"must be at least reply_timeout + 0.2 s ({self.reply_timeout + 0.2:g} s): a "
