@@ -38,6 +38,7 @@ ACCEPT_BACKOFF = 0.05  # s: accept paused after an error it could not shed its w
 HEARTBEAT_EVERY = 0.1  # s: the longest select wait, so the heartbeat moves while idle
 MAX_THROTTLE = 0.01  # s: in CPU debt the thread sleeps up to this per turn (an estop waits at most that)
 MIN_PAUSE = 0.01  # s: a rate-paused client is read again no sooner (fewer wake-ups, fewer GIL hand-offs)
+LINES_PER_TURN = 4  # lines answered per connection per turn; the rest wait for the next turn
 
 
 class SocketUnavailable(TransportError):
@@ -73,10 +74,11 @@ class JsonLineServer:
         that never reads is dropped when its buffer is full, and never delays anyone else;
       * each line is checked by :func:`cpmctl.ipc_guard.check_line` before ``json.loads``;
       * a per-connection token bucket: a client over its rate is not read until it has a token
-        again (backpressure, not refusal); and a CPU budget for the thread (each turn's
-        ``thread_time`` is charged): in debt it answers only stop lines and sleeps up to 10 ms a turn,
-        so its share of the GIL stays near ``limits.cpu_share``; exact ``estop`` / ``stop`` lines
-        skip both;
+        again (backpressure, not refusal; exact ``estop`` / ``stop`` lines skip it); at most
+        LINES_PER_TURN lines per connection per turn; and a CPU budget for the thread (each turn's
+        ``thread_time`` is charged): in debt it sleeps up to 10 ms after each turn, so its share of
+        the GIL stays near ``limits.cpu_share`` while every client, and a new estop first of all
+        (one turn away), is still served;
       * ``heartbeat`` is the monotonic time of the thread's last turn (at least every 0.1 s unless a
         handler is running): :meth:`alive` tells a watchdog whether the command path still turns.
     """
@@ -311,9 +313,10 @@ class JsonLineServer:
             self._watch(conn)
 
     def _process(self, conn: _Conn) -> None:
-        """Answer the complete lines in ``conn``'s buffer while its rate allows."""
+        """Answer up to LINES_PER_TURN complete lines of ``conn``'s buffer while its rate allows;
+        the rest wait for a later turn (so one turn's work, and an estop's wait, stay bounded)."""
         buf = conn.inbuf
-        budget = self._budget
+        done = 0
         while conn.sock in self._conns and not conn.closing:
             i = buf.find(b"\n")
             if i < 0:
@@ -326,17 +329,25 @@ class JsonLineServer:
                     if not conn.outbuf:
                         self._drop(conn)
                 return
+            now = self.clock()
+            if done >= LINES_PER_TURN:
+                self._pause(conn, now)  # next turn
+                return
             line = bytes(buf[:i])
             if not is_stop_line(line):
-                now = self.clock()
-                if not (conn.bucket.available(now) and budget.available(now)):
-                    conn.paused_until = max(conn.bucket.ready_at(now), now + budget.debt_time(now), now + MIN_PAUSE)
-                    self._paused.add(conn)
+                if not conn.bucket.available(now):
                     self.counters["rate_paused"] += 1
+                    self._pause(conn, max(conn.bucket.ready_at(now), now + MIN_PAUSE))
                     return
                 conn.bucket.spend()
             del buf[: i + 1]
+            done += 1
             self._send(conn, self._handle_line(line))
+
+    def _pause(self, conn: _Conn, until: float) -> None:
+        """Stop reading ``conn`` until ``until`` (its buffered lines are answered then)."""
+        conn.paused_until = until
+        self._paused.add(conn)
 
     def _handle_line(self, line: bytes) -> dict:
         if not line.strip():

@@ -294,30 +294,31 @@ class FakeCpu:
         self.t, self.step = 0.0, step
 
     def __call__(self):
-        self.t += self.step / 2  # called at the start and the end of each turn
+        self.t += self.step  # called at the start and the end of each turn: each turn costs step
         return self.t
 
 
-def test_item3_in_cpu_debt_only_stop_lines_are_answered(tmp_path):
-    """The CPU budget bounds the socket thread's share of the GIL whatever the request mix: once
-    its turns have cost more than cpu_burst beyond cpu_share, a status on a new connection waits,
-    an exact estop line is answered at once, and the status is answered when the budget refills."""
-    clock = FakeClock()
-    lim = Limits(cpu_share=0.05, cpu_burst=0.02)
+def test_item3_in_cpu_debt_the_thread_slows_down_but_serves_everyone_and_estop_first(tmp_path):
+    """The CPU budget bounds the socket thread's share of the GIL whatever the request mix: once its
+    turns have cost more than cpu_burst beyond cpu_share, it sleeps 10 ms after each turn, so a
+    client's 400 lines (4 per turn) take at least 1 s; an estop on a new connection is one turn
+    away; every line is still answered."""
+    lim = Limits(cpu_share=0.05, cpu_burst=0.02, client_rate=10000.0, client_burst=10000.0)
     path = str(tmp_path / "s.sock")
-    with JsonLineServer(path, handler, limits=lim, clock=clock, cpu_clock=FakeCpu(0.01)) as srv:
+    with JsonLineServer(path, handler, limits=lim, cpu_clock=FakeCpu(0.01)) as srv:
         deadline = time.monotonic() + 5.0
         while srv.counters["throttled_turns"] == 0 and time.monotonic() < deadline:
             time.sleep(0.01)  # idle turns of 10 ms "CPU" each: in debt after a few
         assert srv.counters["throttled_turns"] > 0
-        with raw(path) as waiting:
-            waiting.sendall(b'{"cmd": "status"}\n')
-            assert replies_within(waiting, 0.3) == 0
-            with raw(path) as op:
-                op.sendall(b'{"cmd": "estop"}\n')
-                assert read_lines(op, 1, timeout=5.0) == [{"cmd": "estop", "ok": True}]
-            clock.t += 1.0  # the budget refills (debt is capped at cpu_burst)
-            assert read_lines(waiting, 1, timeout=5.0) == [{"cmd": "status", "ok": True}]
+        with raw(path) as busy, raw(path) as op:
+            busy.sendall(b'{"cmd": "status"}\n' * 400)
+            time.sleep(0.05)
+            op.sendall(b'{"cmd": "estop"}\n')
+            assert read_lines(op, 1, timeout=5.0) == [{"cmd": "estop", "ok": True}]
+            early = replies_within(busy, 0.5)
+            assert early <= 4 * (0.55 / 0.01 + 2)  # one turn per 10 ms at most
+            rest = replies_within(busy, 10.0 if early < 400 else 0.1)
+            assert early + rest == 400
 
 
 # --- item 8 at the socket ---------------------------------------------------------------------------
