@@ -31,7 +31,7 @@ from cpmctl.ipc_guard import CpuBudget, Limits, TokenBucket, check_line, is_stop
 
 log = logging.getLogger("cpmctl.ipc")
 
-Handler = Callable[[dict], dict]
+Handler = Callable[[dict], "dict | bytes"]  # bytes: a reply already serialised (one JSON object, no newline)
 LISTEN_BACKLOG = 128  # pending connects the kernel holds while the thread is busy
 ACCEPT_BATCH = 16  # accepts per turn (< max_clients: a new client is read before it could be shed)
 ACCEPT_BACKOFF = 0.05  # s: accept paused after an error it could not shed its way out of
@@ -349,7 +349,7 @@ class JsonLineServer:
         conn.paused_until = until
         self._paused.add(conn)
 
-    def _handle_line(self, line: bytes) -> dict:
+    def _handle_line(self, line: bytes) -> dict | bytes:
         if not line.strip():
             return {"ok": False, "error": "empty request"}
         why = check_line(line, self.limits)
@@ -370,13 +370,18 @@ class JsonLineServer:
             self.errors += 1
             log.exception("control socket: handler error (contained)")
             return {"ok": False, "error": f"internal error: {type(err).__name__}: {err}"}
+        if isinstance(reply, bytes):
+            return reply
         reply.setdefault("ok", True)
         return reply
 
-    def _send(self, conn: _Conn, reply: dict) -> None:
+    def _send(self, conn: _Conn, reply: dict | bytes) -> None:
         """Queue one reply; send what the socket takes now; drop a client whose queue is full."""
         try:
-            data = (json.dumps(reply, default=_jsonable) + "\n").encode()
+            if isinstance(reply, bytes):
+                data = reply + b"\n"
+            else:
+                data = (json.dumps(reply, default=to_jsonable) + "\n").encode()
         except (TypeError, ValueError) as err:
             self.errors += 1
             data = (json.dumps({"ok": False, "error": f"internal error: reply not serialisable: {err}"}) +
@@ -405,7 +410,7 @@ class JsonLineServer:
         self._watch(conn)
 
 
-def _jsonable(o: Any) -> Any:
+def to_jsonable(o: Any) -> Any:
     if hasattr(o, "tolist"):
         return o.tolist()
     if hasattr(o, "item"):

@@ -4,8 +4,9 @@
 Nothing here can block the control loop, and no client can close the operator's path to
 ``stop`` / ``estop`` (connection cap with shedding, bounded output buffers, bounded parse cost,
 rate limits: :class:`cpmctl.ipc.JsonLineServer`, docs/control-socket.md):
-  * ``status`` is answered from the snapshot the loop publishes (~50 Hz) plus the loop statistics,
-    both read without a lock;
+  * ``status`` is answered from the snapshot the loop publishes (~10 Hz, and after every command)
+    plus the loop statistics, both read without a lock, serialised at most every
+    STATUS_REUSE_S and reused in between (a status flood costs a copy per request, not a build);
   * every other command is validated HERE, in the socket thread (a bad one gets
     ``{"ok": false, "kind": "invalid", "error": ...}`` naming what was wrong), then posted to the
     loop's queue, which the loop drains at the start of each cycle; the socket thread waits for
@@ -19,11 +20,15 @@ only while it is fresh, and makes a controlled stop when it is not.
 
 from __future__ import annotations
 
+import json
+import time
 from collections.abc import Callable
 
 from cpmctl.errors import CommandError
-from cpmctl.ipc import JsonLineServer
+from cpmctl.ipc import JsonLineServer, to_jsonable
 from cpmctl.ipc_guard import Limits
+
+STATUS_REUSE_S = 0.02  # s: a serialised status is reused this long (the snapshot itself is 10 Hz)
 
 
 class ControlServer:
@@ -36,6 +41,8 @@ class ControlServer:
         self.reply_timeout = reply_timeout
         self.heartbeat_timeout = heartbeat_timeout
         self.requests = 0
+        self._status_bytes: bytes | None = None
+        self._status_at = -1.0
         self._server = JsonLineServer(path, self.handle, mode=0o660, limits=limits)
 
     @classmethod
@@ -55,12 +62,18 @@ class ControlServer:
             extra = sorted(set(req) - {"cmd"})
             if extra:
                 return {"ok": False, "kind": "invalid", "error": f"status: unknown field {extra[0]!r} (allowed: none)"}
-            return {"ok": True, **self.status()}
+            now = time.monotonic()
+            if self._status_bytes is None or now - self._status_at > STATUS_REUSE_S:
+                self._status_bytes = json.dumps({"ok": True, **self.status()}, default=to_jsonable).encode()
+                self._status_at = now
+            return self._status_bytes
         try:
             cmd = ctl.parser.parse(req)
         except CommandError as err:
             return {"ok": False, "kind": "invalid", "error": str(err)}
-        return ctl.post(cmd, self.reply_timeout)
+        reply = ctl.post(cmd, self.reply_timeout)
+        self._status_bytes = None  # a status right after this reply shows its effect
+        return reply
 
     def status(self) -> dict:
         snap = dict(self.controller.snapshot)  # the loop replaces the dict; it never mutates it
