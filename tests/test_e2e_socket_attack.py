@@ -4,7 +4,7 @@
 configs (with the shared-machine settings of e2e_helpers.daemon_config, each explained there). The
 attacker is tools/socket_attack.py in a third process: 5 clients that flood status and never read,
 one line of 60000 '[', 1100 idle connections (the attacker raises its own RLIMIT_NOFILE; the daemon
-keeps its default, inherited from this test process, which does not raise it), and a flood of
+runs with the usual default soft limit of 1024), and a flood of
 big-integer lines, for 4 s. During the attack an estop on a new connection must be answered and
 the emulator (the plant) must apply 0 V within 250 ms of sending it, with no fault before it; after
 it, the daemon still answers status.
@@ -29,6 +29,7 @@ from cpmctl import ipc
 pytestmark = pytest.mark.slow
 
 ATTACK_S = 4.0
+DAEMON_NOFILE = 1024
 ESTOP_TO_0V = 0.250  # s: the bound, from sending estop to 0 V applied at the plant
 
 
@@ -37,9 +38,17 @@ def test_estop_gets_through_an_attack_on_the_control_socket_while_following_a_pa
     attacker = None
     try:
         _, link, emu_sock = start_emulator(procs, "serial")
-        d, sock = start_daemon(procs, link, "serial", config=daemon_config(tmp_path))
-        soft, _ = resource.getrlimit(resource.RLIMIT_NOFILE)
-        assert soft < 1100 + 64, "the daemon must run with a descriptor limit the attack exceeds"
+        # the daemon gets the usual default soft limit (systemd's LimitNOFILE=1024:...), fewer
+        # descriptors than the attack opens; it inherits this process's limit at fork
+        soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+        resource.setrlimit(resource.RLIMIT_NOFILE, (min(soft, DAEMON_NOFILE), hard))
+        try:
+            d, sock = start_daemon(procs, link, "serial", config=daemon_config(tmp_path))
+        finally:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+        with open(f"/proc/{d.pid}/limits") as fh:
+            line = next(ln for ln in fh if ln.startswith("Max open files"))
+        assert int(line.split()[3]) <= DAEMON_NOFILE < 1100
         r = ipc.request(sock, {"cmd": "start", "path": "paper-fig4", "controller": "robust"}, timeout=5.0)
         assert r["ok"], r
         wait_for(lambda: status(sock)["path_check_armed"], 30.0, "the path check to arm (on the path)", d)
