@@ -39,6 +39,8 @@ HEARTBEAT_EVERY = 0.1  # s: the longest select wait, so the heartbeat moves whil
 MAX_THROTTLE = 0.01  # s: in CPU debt the thread sleeps up to this per turn (an estop waits at most that)
 MIN_PAUSE = 0.01  # s: a rate-paused client is read again no sooner (fewer wake-ups, fewer GIL hand-offs)
 LINES_PER_TURN = 4  # lines answered per connection per turn; the rest wait for the next turn
+MAX_LINES_PER_TURN = 16  # lines per turn over all connections (each may wait ~1 cycle for the loop),
+# so a turn, and a new estop's wait for it, stays short; exact stop / estop lines are not counted
 
 
 class SocketUnavailable(TransportError):
@@ -75,7 +77,8 @@ class JsonLineServer:
       * each line is checked by :func:`cpmctl.ipc_guard.check_line` before ``json.loads``;
       * a per-connection token bucket: a client over its rate is not read until it has a token
         again (backpressure, not refusal; exact ``estop`` / ``stop`` lines skip it); at most
-        LINES_PER_TURN lines per connection per turn; and a CPU budget for the thread (each turn's
+        LINES_PER_TURN lines per connection and MAX_LINES_PER_TURN in all per turn (a command
+        waits about one loop cycle, so a turn stays short); and a CPU budget for the thread (each turn's
         ``thread_time`` is charged): in debt it sleeps up to 10 ms after each turn, so its share of
         the GIL stays near ``limits.cpu_share`` while every client, and a new estop first of all
         (one turn away), is still served;
@@ -99,6 +102,7 @@ class JsonLineServer:
         self._paused: set[_Conn] = set()
         self._accept_resume: float | None = None  # accept backed off (EMFILE) until then
         self._stopping = False
+        self._turn_lines = 0  # non-stop lines answered in this turn
         self._budget: CpuBudget | None = None
         self.heartbeat = clock()
         self.errors = 0  # handler bugs and contained server errors
@@ -194,6 +198,7 @@ class JsonLineServer:
             time.sleep(min(wait, MAX_THROTTLE))
 
     def _turn(self) -> None:
+        self._turn_lines = 0
         now = self.clock()
         timeout = HEARTBEAT_EVERY
         for c in self._paused:
@@ -335,11 +340,15 @@ class JsonLineServer:
                 return
             line = bytes(buf[:i])
             if not is_stop_line(line):
+                if self._turn_lines >= MAX_LINES_PER_TURN:
+                    self._pause(conn, now)  # this turn is full: next turn
+                    return
                 if not conn.bucket.available(now):
                     self.counters["rate_paused"] += 1
                     self._pause(conn, max(conn.bucket.ready_at(now), now + MIN_PAUSE))
                     return
                 conn.bucket.spend()
+                self._turn_lines += 1
             del buf[: i + 1]
             done += 1
             self._send(conn, self._handle_line(line))

@@ -367,3 +367,38 @@ def test_many_threads_of_clients_all_get_answers(tmp_path):
         for t in ths:
             t.join(30.0)
     assert errors == []
+
+
+def test_a_flood_of_commands_that_wait_for_the_loop_does_not_hold_a_new_estop_back(tmp_path):
+    """Each command waits about one loop cycle in the handler (here 5 ms). With 10 clients sending
+    20 each, a turn used to answer every ready line (4 per client, 40) before reading anything new;
+    now a turn answers at most MAX_LINES_PER_TURN non-stop lines, so a new estop waits for at most
+    two turns of those."""
+    order = []
+    started = threading.Event()
+
+    def slow_handler(req):
+        if req.get("cmd") == "hold":
+            started.set()
+            time.sleep(0.005)
+        order.append(req["cmd"])
+        return {"cmd": req["cmd"]}
+
+    lim = Limits(client_rate=10000.0, client_burst=10000.0)
+    path = str(tmp_path / "s.sock")
+    with JsonLineServer(path, slow_handler, limits=lim, cpu_clock=lambda: 0.0):
+        floods = [raw(path) for _ in range(10)]
+        try:
+            for f in floods:
+                f.sendall(b'{"cmd": "hold"}\n' * 20)
+            assert started.wait(5.0)
+            with raw(path) as op:
+                before = len(order)
+                op.sendall(b'{"cmd": "estop"}\n')
+                assert read_lines(op, 1, timeout=10.0) == [{"cmd": "estop", "ok": True}]
+            i = order.index("estop")
+            # the turn in progress, and at most one more whose events the selector lists first
+            assert i - before <= 2 * ipc.MAX_LINES_PER_TURN + 1, (before, i)  # before: 40 lines a turn
+        finally:
+            for f in floods:
+                f.close()
