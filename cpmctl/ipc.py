@@ -213,18 +213,8 @@ class JsonLineServer:
                 self._accept_some()
                 continue
             conn: _Conn = key.data
-            if conn.sock not in self._conns:
-                continue  # dropped earlier in this turn
-            try:
-                if mask & selectors.EVENT_WRITE:
-                    self._flush(conn)
-                if mask & selectors.EVENT_READ and conn.sock in self._conns:
-                    self._read(conn)
-            except Exception:  # noqa: BLE001 - one connection's trouble ends that connection only
-                self.errors += 1
-                self.counters["server_errors"] += 1
-                log.exception("control socket: dropping a client after an error (contained)")
-                self._drop(conn)
+            if conn.sock in self._conns:  # else dropped earlier in this turn
+                self._contained(self._on_event, conn, mask)
         now = self.clock()
         if self._accept_resume is not None and now >= self._accept_resume:
             self._accept_resume = None
@@ -233,9 +223,28 @@ class JsonLineServer:
             self._paused.discard(c)
             c.paused_until = None
             if c.sock in self._conns:
-                self._process(c)
-            if c.sock in self._conns:  # _process may have dropped it
-                self._watch(c)
+                self._contained(self._resume, c)
+
+    def _contained(self, fn, conn: _Conn, *args) -> None:
+        """``fn(conn, *args)``; an exception ends that connection only."""
+        try:
+            fn(conn, *args)
+        except Exception:  # noqa: BLE001 - one connection's trouble ends that connection only
+            self.errors += 1
+            self.counters["server_errors"] += 1
+            log.exception("control socket: dropping a client after an error (contained)")
+            self._drop(conn)
+
+    def _on_event(self, conn: _Conn, mask: int) -> None:
+        if mask & selectors.EVENT_WRITE:
+            self._flush(conn)
+        if mask & selectors.EVENT_READ and conn.sock in self._conns:
+            self._read(conn)
+
+    def _resume(self, conn: _Conn) -> None:
+        self._process(conn)
+        if conn.sock in self._conns:  # _process may have dropped it
+            self._watch(conn)
 
     def _accept_some(self) -> None:
         assert self._sock is not None
