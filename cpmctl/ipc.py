@@ -36,6 +36,7 @@ LISTEN_BACKLOG = 128  # pending connects the kernel holds while the thread is bu
 ACCEPT_BATCH = 16  # accepts per turn (< max_clients: a new client is read before it could be shed)
 ACCEPT_BACKOFF = 0.05  # s: accept paused after an error it could not shed its way out of
 HEARTBEAT_EVERY = 0.1  # s: the longest select wait, so the heartbeat moves while idle
+GIL_GATE_WAIT = 0.002  # s: the longest wait for the gate (a cycle is ~0.2 ms; a stuck loop must not stop us)
 MAX_THROTTLE = 0.01  # s: in CPU debt the thread sleeps up to this per turn (an estop waits at most that)
 MIN_PAUSE = 0.01  # s: a rate-paused client is read again no sooner (fewer wake-ups, fewer GIL hand-offs)
 LINES_PER_TURN = 4  # lines answered per connection per turn; the rest wait for the next turn
@@ -87,13 +88,15 @@ class JsonLineServer:
     """
 
     def __init__(self, path: str, handler: Handler, mode: int = 0o660, limits: Limits | None = None,
-                 clock: Callable[[], float] = time.monotonic, cpu_clock: Callable[[], float] = time.thread_time):
+                 clock: Callable[[], float] = time.monotonic, cpu_clock: Callable[[], float] = time.thread_time,
+                 gate: threading.Event | None = None):
         self.path = path
         self.handler = handler
         self.mode = mode
         self.limits = limits or Limits()
         self.clock = clock
         self.cpu_clock = cpu_clock
+        self.gate = gate  # cleared while the caller's real-time cycle runs: work waits for it (GIL_GATE_WAIT)
         self._sel = selectors.DefaultSelector()
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
@@ -197,6 +200,13 @@ class JsonLineServer:
             self.counters["throttled_turns"] += 1
             time.sleep(min(wait, MAX_THROTTLE))
 
+    def _wait_gate(self) -> None:
+        """Wait (without holding the GIL) while the real-time cycle runs, so this thread does not
+        contend for the GIL inside the cycle: it runs in the gaps between cycles."""
+        gate = self.gate
+        if gate is not None and not gate.is_set():
+            gate.wait(GIL_GATE_WAIT)
+
     def _turn(self) -> None:
         self._turn_lines = 0
         now = self.clock()
@@ -205,7 +215,9 @@ class JsonLineServer:
             timeout = min(timeout, max(0.0, c.paused_until - now))
         if self._accept_resume is not None:
             timeout = min(timeout, max(0.0, self._accept_resume - now))
-        for key, mask in self._sel.select(timeout=timeout):
+        events = self._sel.select(timeout=timeout)
+        self._wait_gate()
+        for key, mask in events:
             if key.data == "stop":
                 self._stopping = True
                 return
@@ -348,6 +360,7 @@ class JsonLineServer:
                 self._pause(conn, now)  # next turn
                 return
             line = bytes(buf[:i])
+            self._wait_gate()
             if not is_stop_line(line):
                 if self._turn_lines >= MAX_LINES_PER_TURN:
                     self._pause(conn, now)  # this turn is full: next turn

@@ -33,7 +33,8 @@ STATUS_REUSE_S = 0.02  # s: a serialised status is reused this long (the snapsho
 
 class ControlServer:
     def __init__(self, controller, path: str, loop_stats=None, extra: Callable[[], dict] | None = None,
-                 reply_timeout: float = 0.5, limits: Limits | None = None, heartbeat_timeout: float = 1.0):
+                 reply_timeout: float = 0.5, limits: Limits | None = None, heartbeat_timeout: float = 1.0,
+                 gate=None):
         self.controller = controller
         self.path = path
         self.loop_stats = loop_stats
@@ -43,13 +44,14 @@ class ControlServer:
         self.requests = 0
         self._status_bytes: bytes | None = None
         self._status_at = -1.0
-        self._server = JsonLineServer(path, self.handle, mode=0o660, limits=limits)
+        self._server = JsonLineServer(path, self.handle, mode=0o660, limits=limits, gate=gate)
 
     @classmethod
-    def from_config(cls, controller, sock, loop_stats=None, extra: Callable[[], dict] | None = None):
-        """From config ``socket:`` (:class:`cpmctl.config.runtime.SocketConfig`)."""
+    def from_config(cls, controller, sock, loop_stats=None, extra: Callable[[], dict] | None = None, gate=None):
+        """From config ``socket:`` (:class:`cpmctl.config.runtime.SocketConfig`); ``gate``: a
+        threading.Event the loop clears during each cycle (the socket thread waits for it)."""
         return cls(controller, sock.path, loop_stats, extra, reply_timeout=sock.reply_timeout,
-                   limits=sock.limits(), heartbeat_timeout=sock.heartbeat_timeout)
+                   limits=sock.limits(), heartbeat_timeout=sock.heartbeat_timeout, gate=gate)
 
     def alive(self, now: float) -> bool:
         """The socket thread turned within heartbeat_timeout of ``now`` (time.monotonic seconds)."""

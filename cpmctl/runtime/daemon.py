@@ -26,6 +26,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
 
 from cpmctl.config.control import load_control
@@ -101,6 +102,9 @@ class Daemon:
         self._phase_until = 0.0
         self._last_mode_count = -1
         self.exit_code = 0
+        # cleared while a cycle runs: the socket thread then waits instead of contending for the GIL
+        self.cycle_gate = threading.Event()
+        self.cycle_gate.set()
 
     # --- start-up ----------------------------------------------------------------------------------
     def start(self) -> None:
@@ -124,7 +128,7 @@ class Daemon:
         self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us)
         self.ctl.timing = self.loop.timing
         self.server = ControlServer.from_config(self.ctl, rt.socket, self.loop.stats,  # 4
-                                                extra=self._extra_status).start()
+                                                extra=self._extra_status, gate=self.cycle_gate).start()
         log.info("control socket %s", rt.socket.path)
         self._open_telemetry(rt)
         r = rt.loop.realtime  # 5
@@ -180,6 +184,13 @@ class Daemon:
         self.stop_signal = signum
 
     def _body(self, tm) -> bool:
+        self.cycle_gate.clear()
+        try:
+            return self._cycle_body(tm)
+        finally:
+            self.cycle_gate.set()
+
+    def _cycle_body(self, tm) -> bool:
         ctl = self.ctl
         now = tm.deadline_ns * 1e-9
         try:
