@@ -210,8 +210,7 @@ def test_item4_clients_that_never_read_are_dropped_and_never_delay_estop(tmp_pat
     thread, so with 5 clients that never read, estop took 5.2 s. Now replies are queued per client
     (bounded) and sent as the client reads; a full queue drops that client."""
     path = str(tmp_path / "s.sock")
-    lim = Limits(max_output=4 * BIG)
-    with JsonLineServer(path, handler, limits=lim) as srv:
+    with JsonLineServer(path, handler) as srv:  # default limits: max_output 256 KiB, ~2.5 big replies
         hogs = [raw(path) for _ in range(5)]
         try:
             for h in hogs:
