@@ -3,13 +3,16 @@
 Start-up, each step failing with one clear error line (ConfigError -> exit 2, anything about the
 device or the socket -> exit 1), and READY=1 only at the end:
 
-  1. config valid (controller.yaml with every section, and the model it names);
+  1. config valid (controller.yaml with every section, and the model it names); the state
+     directory writable (the flight recorder's dumps; else one line, exit 1);
   2. every numba kernel compiled or loaded from the cache (:mod:`.warmup`);
   3. transport open; version handshake; firmware watchdog configured; first fresh encoder frame;
   4. control socket listening (mode 0660), flight recorder and telemetry ready;
   5. optional SCHED_FIFO / affinity / mlockall (warnings, never fatal);
   6. READY=1, then the fixed-rate loop. WATCHDOG=1 is sent (at half the WATCHDOG_USEC interval)
-     only while the loop keeps its deadlines; STATUS= tells the mode.
+     only while the loop keeps its deadlines AND the control socket's thread turns (its heartbeat,
+     ``socket.heartbeat_timeout``); STATUS= tells the mode. A dead command path (nobody could send
+     stop or estop) ends in a controlled stop, 0 V + DISABLE, exit 1.
 
 SIGTERM / SIGINT: a controlled stop (path speed ramps to 0 -> HOLD), then 0 V and firmware
 DISABLE, then exit 0. An exception inside a cycle sends 0 V + DISABLE and exits 1.
@@ -23,6 +26,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
 
 from cpmctl.config.control import load_control
@@ -95,15 +99,23 @@ class Daemon:
         self.loop: FixedRateLoop | None = None
         self.rt_report = None
         self.stop_signal = 0
+        self.stop_why = ""  # what began the controlled stop: a signal's name, or the dead command path
         self._phase = 0  # 0 running, 1 controlled stop, 2 disabled, leaving
         self._phase_until = 0.0
         self._last_mode_count = -1
         self.exit_code = 0
+        # cleared while a cycle runs: the socket thread then waits instead of contending for the GIL
+        self.cycle_gate = threading.Event()
+        self.cycle_gate.set()
 
     # --- start-up ----------------------------------------------------------------------------------
     def start(self) -> None:
         control, rt = load_config(self.config_path, self.overrides)  # 1
         self.rt = rt
+        if rt.recorder.enabled:  # before anything slow: a dump that fails at the first fault is the one that mattered
+            from cpmctl.runtime.recorder import check_writable
+
+            check_writable(rt.state_dir)  # RecorderError: one line, exit 1
         self.notifier.status("compiling control kernels")
         log.info("numba kernels ready in %.2f s", warm_up(control))  # 2
         self._open_recorder(rt)
@@ -118,7 +130,8 @@ class Daemon:
                  describe_transport(rt.transport))
         self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us)
         self.ctl.timing = self.loop.timing
-        self.server = ControlServer(self.ctl, rt.socket.path, self.loop.stats, extra=self._extra_status).start()  # 4
+        self.server = ControlServer.from_config(self.ctl, rt.socket, self.loop.stats,  # 4
+                                                extra=self._extra_status, gate=self.cycle_gate).start()
         log.info("control socket %s", rt.socket.path)
         self._open_telemetry(rt)
         r = rt.loop.realtime  # 5
@@ -132,11 +145,6 @@ class Daemon:
             return
         from cpmctl.runtime.recorder import FlightRecorder
 
-        try:
-            os.makedirs(rt.state_dir, exist_ok=True)
-        except OSError as err:
-            log.warning("flight recorder disabled: cannot create state_dir %s: %s", rt.state_dir, err.strerror)
-            return
         self.recorder = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz, state_dir=rt.state_dir)
 
     def _open_can_log(self) -> None:
@@ -157,6 +165,7 @@ class Daemon:
         paths = session_paths(tc.directory or os.path.join(rt.state_dir, "telemetry"), tc.formats)
         self.telemetry = TelemetryWriter(csv_path=paths.get("csv"), mcap_path=paths.get("mcap"),
                                          queue_size=tc.queue_size, decimation=tc.decimation,
+                                         max_file_bytes=tc.max_file_bytes,
                                          epoch_offset_s=time.time() - time.monotonic(),
                                          config_path=self.config_path).start()
         self.ctl.telemetry = self.telemetry
@@ -188,15 +197,28 @@ class Daemon:
         self.stop_signal = signum
 
     def _body(self, tm) -> bool:
+        self.cycle_gate.clear()
+        try:
+            return self._cycle_body(tm)
+        finally:
+            self.cycle_gate.set()
+
+    def _cycle_body(self, tm) -> bool:
         ctl = self.ctl
         now = tm.deadline_ns * 1e-9
         try:
-            if self.stop_signal and self._phase == 0:
-                self._begin_stop(now)
+            command_path = self.server.alive(now)
+            if self._phase == 0 and (self.stop_signal or not command_path):
+                if not self.stop_signal:  # nobody can send stop or estop any more: stop the arm ourselves
+                    log.error("the control socket thread has not turned for %g s: controlled stop, then exit 1",
+                              self.server.heartbeat_timeout)
+                    self.exit_code = 1
+                self._begin_stop(now, signal.Signals(self.stop_signal).name if self.stop_signal
+                                 else "control socket dead")
             ctl.cycle(now)
             if self._phase == 1 and (ctl.modes.mode in (Mode.HOLD, Mode.DISABLED, Mode.FAULT)
                                      or now >= self._phase_until):
-                ctl.shutdown_output(f"{signal.Signals(self.stop_signal).name}: shutting down", now)
+                ctl.shutdown_output(f"{self.stop_why}: shutting down", now)
                 self._phase = 2
                 self._phase_until = now + EXIT_CYCLES * self.loop.period
             elif self._phase == 2 and now >= self._phase_until:
@@ -207,15 +229,16 @@ class Daemon:
             self._emergency()
             self.exit_code = 1
             return False
-        healthy = tm.consecutive_misses < max(1, self.rt.loop.max_consecutive_misses // 2)
+        # WATCHDOG=1 only while both the loop keeps its deadlines and the command path turns
+        healthy = tm.consecutive_misses < max(1, self.rt.loop.max_consecutive_misses // 2) and command_path
         self.pinger.maybe_ping(now, healthy)
         if ctl.modes.count != self._last_mode_count:
             self._last_mode_count = ctl.modes.count
             self.notifier.status(self._status_line())
         return True
 
-    def _begin_stop(self, now: float) -> None:
-        name = signal.Signals(self.stop_signal).name
+    def _begin_stop(self, now: float, name: str) -> None:
+        self.stop_why = name
         log.info("%s: controlled stop", name)
         self.notifier.stopping(f"{name}: controlled stop")
         ctl = self.ctl
