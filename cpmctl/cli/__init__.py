@@ -31,6 +31,7 @@ COMMANDS = {
     "jog": "client_cmd",
     "recorder": "recorder_cmd",
     "experiment": "experiment_cmd",
+    "demo": "demo_cmd",
 }
 
 

@@ -20,6 +20,7 @@ from cpmctl.ipc import JsonLineClient, request
 DEFAULT_SOCKET = "/run/cpmctl/control.sock"
 RENEW_EVERY = 0.05  # s: jog --for renews its lease this often (the lease is 0.2 s)
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+CONTROLLER_CHOICES = ("robust", "state-feedback", "pid")  # start --controller (and cpmctl demo); default first
 
 
 def socket_path(args: argparse.Namespace) -> str:
@@ -35,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("start", help="start path following (or the PID baseline) on a named path")
     p.add_argument("--path", metavar="NAME", help="a path named in controller.yaml (default: the first)")
-    p.add_argument("--controller", choices=("robust", "state-feedback", "pid"), default="robust",
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default=CONTROLLER_CHOICES[0],
                    help="robust TFL (27), plain state feedback, or PID trajectory tracking")
     p.add_argument("--speed", type=_finite, metavar="MM_S", help="speed along the path in mm/s (default from config)")
     p.set_defaults(run=run_start)
