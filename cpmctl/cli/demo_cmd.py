@@ -164,8 +164,7 @@ class Demo:
     def __init__(self, plan: Plan, view: StatusView):
         self.plan = plan
         self.view = view
-        self.stop_event = threading.Event()
-        self.signals: list[str] = []
+        self.signals: list[str] = []  # appended by the signal handler (no lock may be taken there)
         self.children: dict[str, Child] = {}
         self.tmp: str | None = None
         self.tmp_removed = False
@@ -184,11 +183,18 @@ class Demo:
 
     # --- signals -----------------------------------------------------------------------------
     def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
+        # Only a list append: a handler that took a lock (threading.Event.set) would deadlock
+        # when the signal lands while the main thread holds that same lock.
         self.signals.append(signal.Signals(signum).name)
-        self.stop_event.set()
 
     def _stopping(self) -> bool:
-        return self.stop_event.is_set()
+        return bool(self.signals)
+
+    def _sleep(self, seconds: float) -> None:
+        """Sleep, but wake within 50 ms of a signal."""
+        end = time.monotonic() + seconds
+        while not self.signals and (left := end - time.monotonic()) > 0:
+            time.sleep(min(left, 0.05))
 
     # --- the run -----------------------------------------------------------------------------
     def run(self) -> int:
@@ -275,7 +281,7 @@ class Demo:
             if p.duration is not None and elapsed >= p.duration:
                 break
             wait = POLL if p.duration is None else min(POLL, max(0.0, p.duration - elapsed))
-            self.stop_event.wait(wait)
+            self._sleep(wait)
         return self._orderly_stop()
 
     def _warm_up(self) -> bool:
@@ -353,8 +359,9 @@ class Demo:
         deadline = time.monotonic() + timeout
         st = self._status()
         while st.get("mode") not in modes and time.monotonic() < deadline:
-            if len(self.signals) >= 2:  # a second Ctrl-C: no more waiting
+            if len(self.signals) >= 2 and st.get("mode") != "DISABLED":  # a second Ctrl-C: estop now
                 self._request({"cmd": "estop"})
+                _log(f"second {self.signals[-1]}: estop")
             time.sleep(0.1)
             st = self._status()
         return st
@@ -422,7 +429,7 @@ class Demo:
             for entry in Path(tmp).iterdir():
                 if entry.name not in ("state", "daemon.log", "emulator.log", "foxglove.log"):
                     _remove(entry)
-            _log(f"kept {tmp} (flight-recorder dump and logs): cpmctl recorder list --state-dir {tmp}/state; "
+            _log(f"kept {tmp} (flight-recorder dump and logs): cpmctl recorder --state-dir {tmp}/state list; "
                  f"remove with rm -r {tmp}")
             return
         shutil.rmtree(tmp, ignore_errors=True)
