@@ -213,3 +213,27 @@ def test_shipped_configs_run_to_the_duration_or_report_a_fault_with_its_dump(tmp
     assert summary["plant_at_end"]["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0]
     _assert_nothing_left(summary, removed=False)
     shutil.rmtree(summary["kept"])
+
+
+def test_a_killed_demo_still_ends_its_children_through_the_parent_death_signal(tmp_path):
+    """SIGKILL gives the demo no chance to clean up: the kernel's PR_SET_PDEATHSIG sends its
+    children SIGTERM, and the daemon does its own controlled stop to 0 V and DISABLE."""
+    cwd, env = _relaxed_checkout(tmp_path), _env(tmp_path)
+    err = tmp_path / "demo.err"
+    p = _popen(cwd, env, err_path=err)
+    try:
+        text = _wait_text(err, lambda t: "following paper-fig3" in t, p, "path start")
+        pids = [int(x) for x in re.findall(r"started the \w+, pid (\d+)", text)]
+        tmpdir = Path(re.search(r"files in (\S+)", text).group(1))
+        p.kill()
+        p.communicate(timeout=30)
+        deadline = time.monotonic() + 60.0
+        while any(pid_running(x) for x in pids) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert len(pids) == 2 and not [x for x in pids if pid_running(x)], pids
+        daemon_log = (tmpdir / "daemon.log").read_text()
+        assert "SIGTERM: controlled stop" in daemon_log and "stopped: 0 V, firmware disabled" in daemon_log
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
