@@ -60,6 +60,7 @@ FOXGLOVE_TIMEOUT = 60.0  # s: until the bridge prints its address
 END_TIMEOUT = 15.0  # s: SIGTERM, then SIGKILL
 POLL = 0.5  # s between status requests (the daemon's socket thread shares the GIL with its loop)
 DUMP_WAIT = 5.0  # s: the recorder writes its dump off the loop's thread
+SUN_PATH_MAX = 107  # bytes of a Unix socket path (sockaddr_un.sun_path, less the NUL)
 SERVING = re.compile(r"foxglove: serving (ws://\S+)")
 
 
@@ -227,6 +228,9 @@ class Demo:
         p, tmp = self.plan, self.tmp
         link, emu_sock, ctl_sock = f"{tmp}/cpm-tty", f"{tmp}/emu.sock", f"{tmp}/cpm.sock"
         self.ctl_sock, self.emu_sock = ctl_sock, emu_sock
+        if len(ctl_sock.encode()) > SUN_PATH_MAX:
+            raise CommandError(f"the temporary directory {tmp} is too deep for a Unix socket path "
+                               f"(at most {SUN_PATH_MAX} bytes); set TMPDIR to a shorter one")
         _log(f"files in {tmp}")
         if not self._warm_up():
             return self._interrupted()
