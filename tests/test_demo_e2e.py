@@ -146,10 +146,11 @@ def _wait_text(path: Path, pred, p: subprocess.Popen, what: str) -> str:
     raise AssertionError(f"no {what} (demo exit {p.poll()}):\n{path.read_text(errors='replace')[-3000:]}")
 
 
-def test_sigint_without_a_terminal_prints_lines_and_cleans_up(tmp_path):
+@pytest.mark.parametrize("transport, controller", [("serial", "state-feedback"), ("slcan", "robust")])
+def test_sigint_without_a_terminal_prints_lines_and_cleans_up(tmp_path, transport, controller):
     cwd, env = _relaxed_checkout(tmp_path), _env(tmp_path)
     err = tmp_path / "demo.err"
-    p = _popen(cwd, env, "--controller", "state-feedback", err_path=err)
+    p = _popen(cwd, env, "--controller", controller, "--transport", transport, err_path=err)
     try:
         _wait_text(err, lambda t: re.search(r"^t=([3-9]|\d\d+)s mode=PATH", t, re.M), p, "3 s on the path")
         p.send_signal(signal.SIGINT)
@@ -160,10 +161,10 @@ def test_sigint_without_a_terminal_prints_lines_and_cleans_up(tmp_path):
             p.wait()
     text = err.read_text()
     assert "\x1b" not in text  # a log, not a terminal: plain lines
-    assert "following paper-fig3 with state-feedback" in text
+    assert f"following paper-fig3 with {controller}" in text and f"daemon ready ({transport})" in text
     summary = _summary(out)
     _assert_clean_stop(summary, p.returncode, "SIGINT")
-    assert summary["controller"] == "state-feedback"
+    assert summary["controller"] == controller and summary["transport"] == transport
     assert f"started the daemon, pid {summary['children']['daemon']['pid']}" in text
 
 
