@@ -116,8 +116,9 @@ def test_block_and_line_show_the_figures_in_mm():
     assert "\n" not in ln
 
 
-def test_approach_phase_prefers_the_daemons_own_field_and_is_none_off_the_path():
-    assert demo_view.approach_phase({**STATUS, "approach": {"phase": "converging"}}) == "converging"
+def test_approach_phase_prefers_the_daemons_own_phase_and_is_none_off_the_path():
+    assert demo_view.approach_phase({**STATUS, "phase": "approach", "approach": {"progress": 0.424}}) == "approach 42%"
+    assert demo_view.approach_phase({**STATUS, "phase": "follow", "approach": None}) == "follow"
     assert demo_view.approach_phase({**STATUS, "mode": "HOLD"}) is None
     assert demo_view.approach_phase({"mode": "PATH", "path": "p"}) is None  # no such field: nothing invented
 

@@ -446,7 +446,7 @@ class Demo:
     def summary(self, code: int) -> dict:
         st = self.last_status
         keep = ("mode", "faults", "path", "controller", "transversal_error_mm", "speed_mm_s", "speed_ref_mm_s",
-                "loop", "firmware", "path_check_armed", "approach")
+                "loop", "firmware", "path_check_armed", "phase", "approach")
         return {
             "exit_code": code, "reason": self.reason, "signals": self.signals,
             "path": self.plan.path, "controller": self.plan.controller, "speed_mm_s": self.plan.speed * 1e3,

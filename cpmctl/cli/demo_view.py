@@ -15,14 +15,15 @@ def _num(v, fmt: str) -> str:
 
 
 def approach_phase(s: dict) -> str | None:
-    """The approach phase, if the status has one: the daemon's own ``approach`` field when it
-    reports one, else from ``path_check_armed`` while on the path (the path-deviation check arms
-    once the error first falls below its bound: before that the arm is still approaching)."""
-    a = s.get("approach")
-    if isinstance(a, dict):
-        return str(a.get("phase") or a.get("state") or "")
-    if a is not None:
-        return str(a)
+    """The approach phase, if the status has one: the daemon's own ``phase`` (``approach`` /
+    ``follow``, with the approach move's ``progress`` while it runs) when it reports one, else
+    from ``path_check_armed`` while on the path (the path-deviation check arms once the error
+    first falls below its bound: before that the arm is still approaching)."""
+    phase, move = s.get("phase"), s.get("approach")
+    if isinstance(phase, str):
+        if isinstance(move, dict) and isinstance(move.get("progress"), (int, float)):
+            return f"{phase} {100.0 * move['progress']:.0f}%"
+        return phase
     if s.get("path") is None or s.get("mode") not in ("PATH", "TRAJECTORY", "STOPPING"):
         return None
     armed = s.get("path_check_armed")
