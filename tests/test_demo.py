@@ -152,3 +152,15 @@ def test_describe_exit_and_pid_running():
     assert p.wait() == 0
     assert not children.pid_running(p.pid)  # reaped
     assert children.pid_running(os.getpid())
+
+
+def test_the_foxglove_address_is_read_from_the_bridges_serving_line():
+    class Log:  # the part of children.Child that _serving reads
+        def __init__(self, lines):
+            self._lines = lines
+
+        def lines(self):
+            return self._lines
+
+    assert demo_cmd._serving(Log(["INFO starting", "foxglove: serving ws://127.0.0.1:8765"])) == "ws://127.0.0.1:8765"
+    assert demo_cmd._serving(Log(["INFO starting"])) is None
