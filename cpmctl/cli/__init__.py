@@ -34,6 +34,7 @@ COMMANDS = {
     "experiment": "experiment_cmd",
     "init": "init_cmd",
     "foxglove": "foxglove_cmd",
+    "demo": "demo_cmd",
 }
 
 
