@@ -93,7 +93,14 @@ loop:
   # a 200 us spin gave period_error_us_p99 380-810 us and a busy-wait ~1 us. The loop thread then
   # takes one core; on a PREEMPT_RT machine, or to share a development machine, 200 is enough.
   spin_us: 950.0
-  max_consecutive_misses: 20   # FAULT (LOOP_OVERRUN) after this many consecutive missed cycles
+  # LOOP_OVERRUN protects against a loop that can no longer keep its rate (a cycle that takes
+  # longer than the period, again and again): the sampled-data laws and the 50 Hz velocity filter
+  # are tuned for 1 kHz. It counts consecutive CYCLES that missed a deadline, each once however
+  # many periods it skipped: one 100 ms host stall is one late wake, not 100 overruns (a stall
+  # longer than transport.watchdog_timeout trips the firmware's watchdog: 0 V, latched WATCHDOG).
+  # 20 late cycles in a row is >= 40 ms at half the rate or worse; the host's 2-5 ms hiccups are
+  # single late cycles followed by on-time ones.
+  max_consecutive_misses: 20
   realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
     sched_fifo: false
     priority: 80
@@ -107,7 +114,20 @@ estimator:
   max_waist_rate: 3.0          # rad/s (joint)
 
 safety:
-  stale_cycles: 5              # FAULT (ENCODER_STALE) after this many cycles without fresh encoder data
+  # Encoder data older than stale_timeout is ENCODER_STALE (0 V, latched) while a mode drives the
+  # motors; while DISABLED it only makes the daemon NOT READY (status.not_ready; start, jog and hold
+  # refused) and clears with the next fresh sample. The age counts at most one period per cycle:
+  # a gap the daemon's own loop caused (a cycle `now` more than a period after the previous one;
+  # nothing was sent, so nothing could be answered) is not blamed on the encoder. Why 20 ms:
+  # - below the firmware watchdog (transport.watchdog_timeout, 50 ms), which guards the other
+  #   direction (host silent): a dead encoder link must stop the arm no later than a dead host
+  #   would (the config loader refuses stale_timeout >= watchdog_timeout);
+  # - driving blind at the actuators' top speed at 24 V (K V / B = 0.10 m/s of extension, 4.8
+  #   rad/s at the waist) for 20 ms moves an extension 2 mm, the waist 0.1 rad: the soft limits'
+  #   2 mm stroke margin still holds;
+  # - well above this VM's frequent 2-5 ms losses of a core (tools: stall-probe), which are
+  #   not-ready blips, never faults, while idle.
+  stale_timeout: 0.02          # s
   joint_limit_tolerance: 0.0   # rad: soft joint limits = cpm.yaml joint_limits widened by this
   stroke_margin: 0.002         # m: soft stroke limits = the stroke shrunk by this
   deviation_limit: 0.010       # m: following error on the transversal error at standstill ...

@@ -144,9 +144,10 @@ def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     # A shared 2-core machine runs the emulator, the daemon and other work: no spinning, and
     # limits that tolerate a descheduled process (the checks themselves are tested in-process).
     data["loop"]["spin_us"] = 0.0
-    data["loop"]["max_consecutive_misses"] = 1000
-    data["safety"]["stale_cycles"] = 200
-    data["transport"]["watchdog_timeout"] = 0.5
+    # other agents deschedule the emulator ALONE for 30-110 ms here (real firmware never stalls);
+    # the daemon's own stalls are already not blamed on the encoder, so only that needs room
+    data["safety"]["stale_timeout"] = 0.2
+    data["transport"]["watchdog_timeout"] = 0.5  # stays above stale_timeout, as the loader requires
     # A descheduled real-time emulator shares the periods it missed out among the commands it
     # finds queued (one period each), but when the daemon was descheduled too, the commands it
     # sent before and after its own stall arrive together and one reply still carries many

@@ -94,7 +94,7 @@ def test_cable_pull_faults_with_zero_volts_and_a_dump_then_reset_and_start_again
     emu.inject(FaultSpec(kind="silent", at_cycle=0, count=300))
     modes = run(0.05, lambda: ctl.modes.mode)
     first = modes.index(Mode.FAULT)
-    assert first + 1 <= ctl.rt.safety.stale_cycles + 1  # FAULT within the configured cycles
+    assert (first + 1) * ctl.period <= ctl.rt.safety.stale_timeout + ctl.period  # FAULT at the configured age
     assert ctl.faults[0].code.name == "ENCODER_STALE"
     assert np.all(ctl.u == 0.0)
     assert ctl.cycles - cycle0 == 50

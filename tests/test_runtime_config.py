@@ -59,7 +59,7 @@ def test_sections_are_optional(tmp_path, base):
         ("loop", "rate_hz", 0.0, "loop.rate_hz: must be in [10, 10000], got 0"),
         ("jog", "lease", 0.5, "jog.lease: must be in [0.01, 0.2], got 0.5"),
         ("transport", "kind", "usb", "transport.kind: must be one of serial, can; got 'usb'"),
-        ("safety", "stale_cycles", 0, "safety.stale_cycles: must be >= 1, got 0"),
+        ("safety", "stale_timeout", 0.0, "safety.stale_timeout: must be > 0, got 0"),
         ("safety", "deviaton_limit", 0.01, "safety.deviaton_limit: unknown key 'deviaton_limit'"),
         ("socket", "path", "relative.sock", "socket.path: must be a filesystem path"),
         ("hold", "natural_frequency", [15.0, 15.0, 15.0], "hold.natural_frequency: must have shape 4"),

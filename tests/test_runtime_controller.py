@@ -154,7 +154,7 @@ def _posted(ctl, req):
 
 
 def test_a_cable_pull_faults_after_the_configured_cycles_with_zero_volts(control):
-    ctl, fw = make(control, stale_cycles=4)
+    ctl, fw = make(control, stale_timeout=4 * T)
     ctl.request({"cmd": "hold"})
     run(ctl, fw, 10)
     fw.silent = True
@@ -169,11 +169,12 @@ def test_a_cable_pull_faults_after_the_configured_cycles_with_zero_volts(control
     assert fw.commands(fw.cycle) == [CommandCode.DISABLE]
     assert fw.cycle - pulled == 4
     status = ctl.status()
-    assert status["faults"][0]["code"] == "ENCODER_STALE" and "4 cycles" in status["faults"][0]["reason"]
+    assert status["faults"][0]["code"] == "ENCODER_STALE" and "4.0 ms (limit 4 ms)" in status["faults"][0]["reason"]
 
 
 def test_fault_latches_until_reset_then_start_is_accepted_again(control):
-    ctl, fw = make(control, stale_cycles=2)
+    ctl, fw = make(control, stale_timeout=2 * T)
+    ctl.request({"cmd": "hold"})
     fw.silent = True
     run(ctl, fw, 3)
     assert ctl.modes.mode == Mode.FAULT
@@ -345,10 +346,10 @@ def test_consecutive_loop_overruns_latch_loop_overrun(control):
     ctl, fw = make(control)
     ctl.timing = LoopTiming()
     ctl.request({"cmd": "hold"})
-    ctl.timing.consecutive_misses = ctl.rt.loop.max_consecutive_misses - 1
+    ctl.timing.late_cycles = ctl.rt.loop.max_consecutive_misses - 1
     run(ctl, fw, 3)
     assert ctl.modes.mode == Mode.HOLD
-    ctl.timing.consecutive_misses = ctl.rt.loop.max_consecutive_misses
+    ctl.timing.late_cycles = ctl.rt.loop.max_consecutive_misses
     run(ctl, fw, 1)
     assert ctl.modes.mode == Mode.FAULT and ctl.faults[0].code.name == "LOOP_OVERRUN"
     assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]

@@ -51,15 +51,15 @@ def test_a_forbidden_transition_is_refused_naming_both_modes():
 # --- supervisor ------------------------------------------------------------------------------
 @pytest.fixture()
 def sup(model):
-    return Supervisor(SafetyConfig(stale_cycles=3), model.P, model.joint_limits, 1e-3)
+    return Supervisor(SafetyConfig(stale_timeout=0.003), model.P, model.joint_limits, 1e-3)
 
 
-def test_stale_encoder_faults_after_n_cycles(sup):
-    assert sup.sample(False, 0.0) is None
-    assert sup.sample(False, 0.001) is None
-    f = sup.sample(False, 0.002)
-    assert f.code == FaultCode.ENCODER_STALE and "3 cycles" in f.reason
-    assert sup.sample(True, 0.003) is None and sup.stale == 0
+def test_stale_encoder_faults_at_the_timeout_while_driving(sup):
+    assert sup.sample(False, 0.001, 1e-3, True) is None
+    assert sup.sample(False, 0.002, 1e-3, True) is None
+    f = sup.sample(False, 0.003, 1e-3, True)
+    assert f.code == FaultCode.ENCODER_STALE and "3.0 ms (limit 3 ms)" in f.reason
+    assert sup.sample(True, 0.004, 1e-3, True) is None and sup.stale == 0 and sup.stale_age == 0.0
 
 
 def test_soft_limits_name_the_joint_and_the_actuator(sup, model):

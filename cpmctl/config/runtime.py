@@ -60,7 +60,9 @@ class LoopConfig:
             "suits a PREEMPT_RT or shared machine, config/controller.yaml ships 950 (a busy-wait) for VMs",
     )
     max_consecutive_misses: int = param(
-        default=20, rule=ge(1), doc="FAULT after this many consecutive missed cycles (overruns)"
+        default=20, rule=ge(1),
+        doc="FAULT (LOOP_OVERRUN) after this many consecutive cycles that missed their deadline, each counted "
+            "once however many periods it skipped",
     )
     realtime: RealtimeConfig = param(default=RealtimeConfig())
 
@@ -98,7 +100,11 @@ class EstimatorConfig:
 class SafetyConfig:
     """The supervisor's limits; each violation latches FAULT with a code and a reason."""
 
-    stale_cycles: int = param(default=5, rule=ge(1), doc="FAULT after this many cycles without fresh encoder data")
+    stale_timeout: float = param(
+        unit="s", default=0.02, rule=gt(0.0),
+        doc="encoder data older than this (the loop's own lateness not counted) is ENCODER_STALE while a mode "
+            "drives the motors, and not-ready while disabled; below transport.watchdog_timeout",
+    )
     joint_limit_tolerance: float = param(
         unit="rad", default=0.0, rule=ge(0.0), doc="soft joint limits = cpm.yaml joint_limits widened by this"
     )

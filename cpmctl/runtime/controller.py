@@ -173,7 +173,8 @@ class Controller(ModeActions):
     def cycle(self, now: float) -> None:
         """One control cycle at time ``now`` [s]."""
         last = self._last_now
-        dt = self.period if last is None else min(max(now - last, 0.0), 10.0 * self.period)
+        gap = self.period if last is None else now - last  # > period: the loop itself was late
+        dt = min(max(gap, 0.0), 10.0 * self.period)
         self._last_now = now
         self.now = now
         self.this_fault = 0
@@ -200,7 +201,9 @@ class Controller(ModeActions):
             if ef[0] or ef[1] or ef[2] or ef[3]:
                 axes = [n for n, b in zip(("waist", "shoulder", "elbow", "wrist"), ef, strict=True) if b]
                 self._fault(FaultCode.ENCODER_FAULT, f"firmware flags the encoder of {', '.join(axes)} invalid", now)
-        f = self.sup.sample(sample_ok, now)
+        mode = self.modes.mode
+        driving = mode in ACTIVE or (mode == Mode.FAULT and not self.fault_zeroed)
+        f = self.sup.sample(sample_ok, now, gap, driving)
         if f:
             self._fault(f.code, f.reason, now)
 
@@ -236,8 +239,8 @@ class Controller(ModeActions):
         fw = self.fw
         mode = self.modes.mode
         tm = self.timing
-        if tm is not None and tm.consecutive_misses:
-            f = self.sup.overrun(tm.consecutive_misses, self.rt.loop.max_consecutive_misses, now)
+        if tm is not None and tm.late_cycles:
+            f = self.sup.overrun(tm.late_cycles, self.rt.loop.max_consecutive_misses, now)
             if f:
                 self._fault(f.code, f.reason, now)
         if now >= self.fw_grace_until:
@@ -389,7 +392,11 @@ class Controller(ModeActions):
             "wrist_mm": [float(v) * 1e3 for v in self.rec[R_Y : R_Y + 3]],
             "saturation": {"cycles": self.saturated_cycles, "per_axis": list(self.saturated_axis)},
             "firmware": self.fw.describe(),
-            "estimator": {"rejected": self.est.rejected, "max_stale_cycles": self.sup.max_stale},
+            "ready": self.sup.not_ready is None,
+            "not_ready": self.sup.not_ready,  # why start / jog / hold are refused now, or None
+            "estimator": {"rejected": self.est.rejected, "max_stale_cycles": self.sup.max_stale,
+                          "stale_ms": round(self.sup.stale_age * 1e3, 3),
+                          "max_stale_ms": round(self.sup.max_stale_age * 1e3, 3)},
             "path_check_armed": self.sup.armed,
             "jog": {**self.jog.describe(), "lease_s": self.jog.lease, "last_lapse": self.last_lapse},
             "transitions": [t.as_dict() for t in list(self.modes.history)[-8:]],

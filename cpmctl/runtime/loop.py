@@ -6,8 +6,10 @@ late by tens of microseconds), then spins on the clock to the deadline itself.
 
 Overrun policy: a cycle that ends after the next deadline, or a wake-up later than a whole
 period, skips ahead to the next deadline still in the future; the deadlines skipped are counted
-as missed cycles. ``timing.consecutive_misses`` counts the missed cycles since the last cycle
-that finished on time; the controller FAULTs when it reaches ``loop.max_consecutive_misses``.
+as missed cycles. ``timing.consecutive_misses`` counts the missed periods since the last cycle
+that finished on time; ``timing.late_cycles`` counts the consecutive cycles that missed a
+deadline, each ONCE however many periods it skipped (one long host stall is one late cycle, not
+N overruns); the controller FAULTs when ``late_cycles`` reaches ``loop.max_consecutive_misses``.
 
 Time is injectable (``clock``, ``sleep``) so the deadline arithmetic is tested without a real clock.
 """
@@ -24,7 +26,7 @@ class LoopTiming:
     """What the loop knows about the cycle being run (updated in place, never reallocated)."""
 
     __slots__ = ("cycle", "deadline_ns", "wake_ns", "period_error_ns", "last_exec_ns",
-                 "consecutive_misses", "missed")
+                 "consecutive_misses", "late_cycles", "missed")
 
     def __init__(self) -> None:
         self.cycle = 0  # cycles run so far (this one excluded)
@@ -33,6 +35,7 @@ class LoopTiming:
         self.period_error_ns = 0  # wake - deadline, >= 0 except for a clock that steps back
         self.last_exec_ns = 0  # execution time of the previous cycle
         self.consecutive_misses = 0
+        self.late_cycles = 0  # consecutive cycles that missed a deadline (each once)
         self.missed = 0  # missed cycles in total
 
 
@@ -88,7 +91,8 @@ class FixedRateLoop:
         while self._running:
             wake = self.wait_until(deadline)
             late = wake - deadline
-            if late >= T:  # woke up after one or more later deadlines: serve the latest
+            was_late = late >= T
+            if was_late:  # woke up after one or more later deadlines: serve the latest
                 skipped = late // T
                 deadline += skipped * T
                 self._missed(skipped)
@@ -106,8 +110,10 @@ class FixedRateLoop:
                 skipped = (end - deadline) // T + 1
                 deadline += skipped * T
                 self._missed(skipped)
+                was_late = True
             elif late < T:
                 tm.consecutive_misses = 0
+            tm.late_cycles = tm.late_cycles + 1 if was_late else 0
             if not keep:
                 self._running = False
 

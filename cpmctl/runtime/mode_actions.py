@@ -50,6 +50,9 @@ class ModeActions:
             return self._reset(now)
         if mode == Mode.FAULT:
             return self._refuse(f"{name}: in FAULT ({self._fault_line()}); reset first")
+        if name in ("hold", "start", "jog") and mode == Mode.DISABLED and self.sup.not_ready and not cmd.jog_stop:
+            return self._refuse(f"{name}: not ready: {self.sup.not_ready}; refused until the encoder "
+                                "data is fresh again (check the firmware link)")
         if name == "hold":
             if mode == Mode.HOLD:
                 return self._ok()

@@ -56,7 +56,7 @@ def _check(allow_lo, allow_hi, lo, hi, x, allowance) -> int:
 
 
 class FaultCode(IntEnum):
-    ENCODER_STALE = 1  # no fresh encoder cycle for safety.stale_cycles cycles
+    ENCODER_STALE = 1  # no fresh encoder data for safety.stale_timeout while a mode drives the motors
     ENCODER_IMPLAUSIBLE = 2  # outside the stroke, rate too high, not finite
     ENCODER_FAULT = 3  # the firmware flags an encoder reading invalid
     JOINT_LIMIT = 4  # q outside the soft joint limits
@@ -68,8 +68,10 @@ class FaultCode(IntEnum):
     FIRMWARE_STATE = 10  # the firmware is not ENABLED when it must be
     BUS_ERROR = 11  # CAN error frames, error-passive, bus-off, full transmit queue
     TRANSPORT = 12  # the link failed (I/O error, device gone)
-    LOOP_OVERRUN = 13  # too many consecutive missed cycles
+    LOOP_OVERRUN = 13  # too many consecutive cycles that missed their deadline
     LAW_FAULT = 14  # the law produced no usable output (non-finite, IK failed, unknown path)
+    FOLLOWING_ERROR = 15  # a joint lags its reference beyond min_ferror + ferror |q'_ref|
+    STALL = 16  # a large command and no measured motion of a joint for safety.stall_time
 
 
 CONTROLLED_STOP = frozenset({FaultCode.JOINT_LIMIT, FaultCode.STROKE_LIMIT, FaultCode.PATH_DEVIATION,
@@ -110,23 +112,48 @@ class Supervisor:
         self.allow_d_lo = self.d_lo.copy()
         self.allow_d_hi = self.d_hi.copy()
         self.stale = 0  # consecutive cycles without a fresh encoder sample
+        self.stale_age = 0.0  # s the encoder is blamed for: at most one period per cycle (see sample)
+        self.stale_wall = 0.0  # s of controller time since the last fresh sample
+        self.not_ready: str | None = None  # why a start / jog is refused now (stale data while idle)
         self.bus_errors = 0
         self.armed = False  # path-deviation check armed
         self.path_since = 0.0  # s, when the path run started
         self.max_stale = 0
+        self.max_stale_age = 0.0
 
     # --- encoder freshness --------------------------------------------------------------------
-    def sample(self, fresh: bool, now: float) -> FaultRecord | None:
-        """Count cycles without a fresh encoder sample; FAULT at safety.stale_cycles."""
+    def sample(self, fresh: bool, now: float, gap: float, driving: bool) -> FaultRecord | None:
+        """Age the encoder data by the time since the last fresh sample, judged against
+        ``safety.stale_timeout``.
+
+        ``gap`` [s] is this cycle's ``now`` minus the previous cycle's. The firmware answers each
+        voltage command, so in one cycle the encoder had one period to deliver: a gap longer than
+        a period is the daemon's own lateness (its loop was not running, so it sent nothing to be
+        answered) and is not blamed on the encoder. ``driving``: a mode applies voltages; then
+        data older than the bound is an ENCODER_STALE fault. Otherwise (0 V, nothing commanded)
+        it is a not-ready condition (:attr:`not_ready`) that clears with the next fresh sample."""
         if fresh:
             self.stale = 0
+            self.stale_age = 0.0
+            self.stale_wall = 0.0
+            self.not_ready = None
             return None
         self.stale += 1
         if self.stale > self.max_stale:
             self.max_stale = self.stale
-        if self.stale >= self.cfg.stale_cycles:
-            return FaultRecord(FaultCode.ENCODER_STALE,
-                               f"no fresh encoder data for {self.stale} cycles (limit {self.cfg.stale_cycles})", now)
+        self.stale_age += min(max(gap, 0.0), self.period)
+        self.stale_wall += max(gap, 0.0)
+        if self.stale_age > self.max_stale_age:
+            self.max_stale_age = self.stale_age
+        limit = self.cfg.stale_timeout
+        if self.stale_age < limit - 1e-9:
+            return None
+        own = self.stale_wall - self.stale_age
+        why = (f"no fresh encoder data for {self.stale_age * 1e3:.1f} ms (limit {limit * 1e3:g} ms)"
+               + (f"; {own * 1e3:.1f} ms more of the gap was the control loop's own lateness" if own > 1e-6 else ""))
+        if driving:
+            return FaultRecord(FaultCode.ENCODER_STALE, why, now)
+        self.not_ready = why
         return None
 
     # --- soft limits ----------------------------------------------------------------------------
@@ -220,13 +247,18 @@ class Supervisor:
 
     # --- loop overruns ----------------------------------------------------------------------------
     @staticmethod
-    def overrun(consecutive: int, limit: int, now: float) -> FaultRecord | None:
-        if consecutive >= limit:
+    def overrun(late_cycles: int, limit: int, now: float) -> FaultRecord | None:
+        """``late_cycles``: consecutive cycles that each missed a deadline (woke a period or more
+        late, or ran past the next deadline), each counted once however many periods it skipped.
+        The loop that persistently cannot keep its rate is the hazard; one long host stall is one
+        late cycle (the firmware watchdog covers a stall longer than its timeout)."""
+        if late_cycles >= limit:
             return FaultRecord(FaultCode.LOOP_OVERRUN,
-                               f"{consecutive} consecutive control cycles missed (limit {limit})", now)
+                               f"{late_cycles} consecutive control cycles missed their deadline (limit {limit})", now)
         return None
 
     def reset(self) -> None:
-        self.stale = 0
+        """After ``reset``: the latched checks start afresh. The encoder data's age is a fact about
+        the data, not a latch: it stays (a start stays refused until the data is fresh)."""
         self.bus_errors = 0
         self.armed = False

@@ -1,0 +1,148 @@
+"""The fault policy on fake clocks (docs/fault-policy.md): encoder data judged by its age in time,
+not in cycles; stale data while DISABLED is a not-ready condition that clears by itself; while a
+mode drives the motors it is ENCODER_STALE at the bound; a gap the daemon's own loop caused is not
+blamed on the encoder; LOOP_OVERRUN counts late cycles, not skipped periods."""
+
+from __future__ import annotations
+
+import pytest
+
+from cpmctl.config.control import load_control
+from cpmctl.config.runtime import RuntimeSections
+from cpmctl.runtime.controller import Controller
+from cpmctl.runtime.loop import FixedRateLoop
+from cpmctl.runtime.modes import Mode
+from test_runtime_controller import Q0, FirmwareDouble, reading_of
+from test_runtime_loop import FakeClock
+
+T = 1e-3
+
+
+@pytest.fixture(scope="module")
+def control(repo):
+    return load_control(str(repo / "config" / "controller.yaml"))
+
+
+@pytest.fixture()
+def rig(control):
+    """The shipped runtime defaults (stale_timeout 20 ms) against the firmware double."""
+    fw = FirmwareDouble(reading_of(control.model, Q0))
+    fw.open()
+    ctl = Controller(control, RuntimeSections(), fw)
+    ctl.handshake(sleep=lambda s: None)
+    clock = {"t": 0.0}
+
+    def run(n, step=T):
+        for _ in range(n):
+            clock["t"] += step
+            fw.cycle += 1
+            ctl.cycle(clock["t"])
+
+    return ctl, fw, run
+
+
+def test_the_default_bound_is_below_the_firmware_watchdog():
+    rt = RuntimeSections()
+    assert 2 * rt.loop.period < rt.safety.stale_timeout < rt.transport.watchdog_timeout
+
+
+def test_stale_data_while_disabled_is_not_ready_refuses_commands_and_clears_by_itself(rig):
+    ctl, fw, run = rig
+    fw.silent = True  # the firmware stops answering while nothing is commanded
+    run(100)  # 100 ms: five times the bound
+    assert ctl.modes.mode == Mode.DISABLED and not ctl.faults  # not a latched fault
+    s = ctl.status()
+    assert s["ready"] is False and "no fresh encoder data" in s["not_ready"] and "limit 20 ms" in s["not_ready"]
+    for req in ({"cmd": "start", "path": "paper-fig3"}, {"cmd": "jog", "joint": 2, "velocity": 0.1},
+                {"cmd": "hold"}):
+        r = ctl.request(req)
+        assert not r["ok"] and r["kind"] == "refused" and "not ready" in r["error"], r
+    assert ctl.modes.mode == Mode.DISABLED and all(abs(x) == 0.0 for x in ctl.u)
+    fw.silent = False
+    run(2)  # the next answered command brings fresh data
+    s = ctl.status()
+    assert s["ready"] is True and s["not_ready"] is None
+    assert ctl.request({"cmd": "hold"})["ok"]
+    run(5)
+    assert ctl.modes.mode == Mode.HOLD and not ctl.faults
+
+
+def test_stale_data_while_driving_faults_at_the_bound_with_zero_volts(rig):
+    ctl, fw, run = rig
+    assert ctl.request({"cmd": "hold"})["ok"]
+    run(20)
+    fw.silent = True
+    fw.inbox.clear()
+    run(19)  # 19 ms without an answer: below the 20 ms bound
+    assert ctl.modes.mode == Mode.HOLD and not ctl.faults
+    run(1)  # 20 ms
+    assert ctl.modes.mode == Mode.FAULT and ctl.faults[0].code.name == "ENCODER_STALE"
+    assert "20.0 ms (limit 20 ms)" in ctl.faults[0].reason
+    assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]
+    fw.silent = False
+    run(10)
+    assert ctl.modes.mode == Mode.FAULT  # latched: fresh data does not clear it
+
+
+def test_a_gap_the_loop_caused_itself_is_not_blamed_on_the_encoder(rig):
+    ctl, fw, run = rig
+    assert ctl.request({"cmd": "hold"})["ok"]
+    run(20)
+    # The whole host stops for 100 ms (daemon and emulator together): the daemon's next cycle
+    # comes 100 ms after the previous one and finds no answer yet; the emulator answers again a
+    # few cycles later. 100 ms of wall time without data, but only 7 periods of it the
+    # encoder's: no fault.
+    fw.silent = True
+    fw.inbox.clear()
+    run(1, step=0.100)
+    run(5)
+    fw.silent = False
+    run(5)
+    assert ctl.modes.mode == Mode.HOLD and not ctl.faults
+    # 1 ms for the late cycle + 5 silent ones + the cycle that waits for the first answer again
+    assert ctl.status()["estimator"]["max_stale_ms"] == pytest.approx(7.0, abs=1e-6)
+    # the same 100 ms without data while the loop runs on time is the encoder's: ENCODER_STALE
+    fw.silent = True
+    fw.inbox.clear()
+    run(100)
+    assert ctl.faults and ctl.faults[0].code.name == "ENCODER_STALE"
+
+
+def test_a_self_inflicted_gap_is_named_in_the_stale_reason(rig):
+    ctl, fw, run = rig
+    assert ctl.request({"cmd": "hold"})["ok"]
+    run(5)
+    fw.silent = True
+    fw.inbox.clear()
+    run(1, step=0.030)  # the loop itself was 29 ms late ...
+    run(19)  # ... and then the encoder stays silent for the whole bound
+    assert ctl.faults[0].code.name == "ENCODER_STALE"
+    assert "20.0 ms (limit 20 ms)" in ctl.faults[0].reason and "29.0 ms more" in ctl.faults[0].reason
+
+
+def _late_counts(work_ns, wake_delay):
+    """Run 30 cycles of the real loop on a fake clock; returns late_cycles after each."""
+    clock = FakeClock()
+    loop = FixedRateLoop(1000.0, spin_us=200.0, clock=clock, sleep=clock.sleep)
+    seen = []
+
+    def body(tm):
+        seen.append(tm.late_cycles)
+        clock.t += work_ns(tm.cycle)
+        return tm.cycle < 29
+
+    clock.extra_sleep = wake_delay
+    loop.run(body)
+    seen.append(loop.timing.late_cycles)
+    return loop, seen
+
+
+def test_one_long_host_stall_is_one_late_cycle_not_a_hundred_overruns():
+    loop, seen = _late_counts(lambda k: 300_000, {10: 100_000_000})  # sleep no. 10 returns 100 ms late
+    assert loop.timing.missed >= 99  # the periods it skipped are still counted ...
+    assert max(seen) == 1 and seen[-1] == 0  # ... but it is one late cycle, then on time again
+
+
+def test_a_cycle_that_always_overruns_counts_one_late_cycle_each():
+    loop, seen = _late_counts(lambda k: 1_300_000, {})  # every cycle takes 1.3 periods
+    assert seen[-1] == 30 and seen == list(range(31))
