@@ -6,14 +6,14 @@ blamed on the encoder; LOOP_OVERRUN counts late cycles, not skipped periods."""
 from __future__ import annotations
 
 import pytest
+from test_runtime_controller import Q0, FirmwareDouble, reading_of
+from test_runtime_loop import FakeClock
 
 from cpmctl.config.control import load_control
 from cpmctl.config.runtime import RuntimeSections
 from cpmctl.runtime.controller import Controller
 from cpmctl.runtime.loop import FixedRateLoop
 from cpmctl.runtime.modes import Mode
-from test_runtime_controller import Q0, FirmwareDouble, reading_of
-from test_runtime_loop import FakeClock
 
 T = 1e-3
 
