@@ -14,7 +14,7 @@ from test_runtime_controller import Q0, FirmwareDouble, reading_of
 
 from cpmctl.cli import main
 from cpmctl.config.control import load_control
-from cpmctl.config.runtime import LoopConfig, RuntimeSections
+from cpmctl.config.runtime import LoopConfig, RuntimeSections, SafetyConfig
 from cpmctl.ipc import request
 from cpmctl.runtime.control_server import ControlServer
 from cpmctl.runtime.controller import Controller
@@ -28,7 +28,10 @@ def live(tmp_path_factory, repo):
     control = load_control(str(repo / "config" / "controller.yaml"))
     # No overrun fault on a shared machine: one stall of this thread would latch it for every
     # later test in the module (LOOP_OVERRUN itself is tested on a fake clock).
-    rt = RuntimeSections(loop=LoopConfig(rate_hz=RATE, spin_us=0.0, max_consecutive_misses=10**6))
+    # Following error and stall relaxed: the double's arm never moves, so any jog against it is a
+    # stall (both are tested against the emulator in test_motion_faults.py).
+    rt = RuntimeSections(loop=LoopConfig(rate_hz=RATE, spin_us=0.0, max_consecutive_misses=10**6),
+                         safety=SafetyConfig(stall_time=10.0, following_error_min=1.0))
     fw = FirmwareDouble(reading_of(control.model, Q0))
     fw.open()
     ctl = Controller(control, rt, fw)

@@ -240,7 +240,9 @@ def test_jog_lease_lapses_to_hold_within_lease_plus_one_period(control):
 
 
 def test_renewing_keeps_the_jog_alive(control):
-    ctl, fw = make(control)
+    # following error and stall relaxed: the double's arm never moves, so a 0.75 s jog against it
+    # IS a stall (both tested in test_motion_faults.py); only the lease is under test here
+    ctl, fw = make(control, stall_time=10.0, following_error_min=1.0)
     ctl.request({"cmd": "jog", "axis": "z", "velocity": 0.02})
     for _ in range(5):
         run(ctl, fw, 150)

@@ -130,6 +130,23 @@ class SafetyConfig:
         doc="FAULT (controlled stop) when rcond_1(beta) (TFL) or rcond_1(J) (PID) falls below this; keep it "
         "above controllers.singularity.margin_floor so the supervisor acts before the law zeroes u",
     )
+    following_error_min: float = param(
+        unit="rad", default=0.02, rule=gt(0.0),
+        doc="joint following error bound at standstill (LinuxCNC min_ferror): HOLD, JOG, TRAJECTORY",
+    )
+    following_error_per_speed: float = param(
+        unit="s", default=0.1, rule=ge(0.0), doc="the bound grows by this times |q'_ref| (LinuxCNC ferror)"
+    )
+    stall_voltage: float = param(
+        unit="V", default=6.0, rule=gt(0.0),
+        doc="a command this far beyond the gravity-hold voltage asks for motion (stall check)",
+    )
+    stall_speed: float = param(
+        unit="rad/s", default=0.02, rule=gt(0.0), doc="|q'| below this is no measured motion (stall check)"
+    )
+    stall_time: float = param(
+        unit="s", default=0.15, rule=gt(0.0), doc="STALL after a large command with no motion for this long"
+    )
     enable_timeout: float = param(
         unit="s", default=0.5, rule=gt(0.0), doc="the firmware must report ENABLED this soon after ENABLE"
     )

@@ -36,6 +36,7 @@ from cpmctl.runtime.firmware_session import FirmwareSession, fault_names
 from cpmctl.runtime.jog import Jog
 from cpmctl.runtime.mode_actions import ModeActions
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode, ModeMachine
+from cpmctl.runtime.motion_check import MC_FOLLOWING, MC_OK, MotionCheck
 from cpmctl.runtime.record import R_Y, new_record
 from cpmctl.runtime.record_fill import fill_record_k
 from cpmctl.runtime.servo import (
@@ -78,6 +79,10 @@ class Controller(ModeActions):
         self.modes = ModeMachine()
         self.est = Estimator(self.P, rt.estimator, self.period)
         self.sup = Supervisor(rt.safety, self.P, model.joint_limits, self.period)
+        self.motion = MotionCheck(rt.safety, self.P)  # following error and stall, joint space
+        self._pid_ref = np.zeros(4)  # TRAJECTORY: last q_ref of the PID, and its rate
+        self._pid_qd_ref = np.zeros(4)
+        self._pid_ref_cycle = -2
         self.jog = Jog(rt.jog, self.P, self.sup.q_lo + JOG_LIMIT_MARGIN, self.sup.q_hi - JOG_LIMIT_MARGIN)
         self.parser = CommandParser(control, self.jog.validate, rt.safety.max_path_speed)
         self.fw = FirmwareSession(link, heartbeat_every=max(1, int(round(rt.loop.rate_hz / 10))))
@@ -216,6 +221,9 @@ class Controller(ModeActions):
         # 5. law of the mode, 6. saturate
         self._law(now, dt)
 
+        if self.modes.mode in ACTIVE:
+            self._check_motion(now, dt)
+
         # 7. transmit
         fw.send_cycle(self.u, now)
         if fw.link_error and self.modes.mode != Mode.FAULT:
@@ -328,6 +336,29 @@ class Controller(ModeActions):
         elif self.modes.mode == Mode.FAULT:
             u[:] = 0.0
 
+    def _check_motion(self, now: float, dt: float) -> None:
+        """Following error (modes with a joint reference) and stall (all driving modes)."""
+        mode = self.modes.mode
+        run = self.run
+        if mode in (Mode.HOLD, Mode.JOG):
+            q_ref, qd_ref, has_ref = self.q_ref, self.qd_ref, True
+        elif run is not None and run.controller == "pid":  # TRAJECTORY, or STOPPING on the PID
+            q_ref, qd_ref = self.diag[CL.D_QREF : CL.D_QREF + 4], self._pid_qd_ref
+            if self._pid_ref_cycle == self.cycles - 1 and dt > 0.0:  # q'_ref: difference of q_ref
+                np.subtract(q_ref, self._pid_ref, out=qd_ref)
+                qd_ref /= dt
+            else:
+                qd_ref[:] = 0.0
+            self._pid_ref[:] = q_ref
+            self._pid_ref_cycle = self.cycles
+            has_ref = True
+        else:  # PATH / STOPPING on the TFL law: no joint reference, the stall check only
+            q_ref, qd_ref, has_ref = self.q_ref, self.qd_ref, False
+        code = self.motion.check(self.est.q, self.est.qd, q_ref, qd_ref, has_ref, self.u, dt)
+        if code != MC_OK:
+            self._fault(FaultCode.FOLLOWING_ERROR if code == MC_FOLLOWING else FaultCode.STALL,
+                        f"{mode.name}: {self.motion.describe(code)}", now)
+
     def _ramp(self, holder, now: float, dt: float) -> None:
         """STOPPING: speed reference -> 0 at the configured deceleration, then HOLD when settled."""
         v = self.speed_ref
@@ -398,6 +429,8 @@ class Controller(ModeActions):
                           "stale_ms": round(self.sup.stale_age * 1e3, 3),
                           "max_stale_ms": round(self.sup.max_stale_age * 1e3, 3)},
             "path_check_armed": self.sup.armed,
+            "motion_check": {"following_armed": bool(self.motion.S[4]), "max_stall_s": round(self.motion.max_timer, 4),
+                             "peak_following_fraction": round(float(self.motion.S[12]), 4)},
             "jog": {**self.jog.describe(), "lease_s": self.jog.lease, "last_lapse": self.last_lapse},
             "transitions": [t.as_dict() for t in list(self.modes.history)[-8:]],
             "cycles": self.cycles,

@@ -89,6 +89,7 @@ class ModeActions:
     def _go(self, new: Mode, reason: str, now: float) -> None:
         old = self.modes.mode
         self.modes.transition(new, reason, now)
+        self.motion.restart()
         if old not in ACTIVE and new in ACTIVE:
             self.fw.command(CommandCode.ENABLE)
             self.enabled_at = now
