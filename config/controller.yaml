@@ -110,8 +110,15 @@ loop:
 estimator:
   velocity_cutoff_hz: 50.0     # first-order low-pass of the finite difference (2 um / 1 ms = 2 mm/s per count)
   stroke_tolerance: 0.001      # m: a reading further outside the stroke is implausible
-  max_extension_rate: 0.25     # m/s: a faster change of d_i between samples is implausible
-  max_waist_rate: 3.0          # rad/s (joint)
+  # The rate checks reject a reading the arm cannot produce (an encoder glitch, a miscount, a bad
+  # frame that passed the CRC) before it enters q and is differentiated into a voltage kick. They
+  # must sit ABOVE every real motion: the no-load top speed at the 24 V voltage_limit (motor
+  # equations (13), K V / B) is 0.102 m/s of extension and 4.8 rad/s at the waist; x2.5 covers a
+  # gravity load that helps (<= 1.6 V of 24) and the model's uncertainty (B / K up to 40 % off).
+  # The loader refuses values outside 2..20 x the top speed. The rate uses the real time between
+  # the commands the two samples answer, so a stall of the daemon does not inflate it.
+  max_extension_rate: 0.25     # m/s (2.5 x 0.102): 0.25 mm per 1 ms sample
+  max_waist_rate: 12.0         # rad/s, joint (2.5 x 4.8)
 
 safety:
   # Encoder data older than stale_timeout is ENCODER_STALE (0 V, latched) while a mode drives the

@@ -156,7 +156,7 @@ def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     # broken encoder. Likewise pyserial reports a write that finished while this process was
     # descheduled for over 0.2 s as timed out (slcan): not a bus error on this machine.
     data["safety"]["max_bus_errors"] = 1000
-    data["estimator"]["max_extension_rate"] = 5.0
+    data["estimator"]["max_extension_rate"] = 2.0  # the largest the loader accepts (20 x the top speed)
     data["estimator"]["max_waist_rate"] = 50.0
     for key, value in sections.items():
         if isinstance(value, dict):

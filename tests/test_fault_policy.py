@@ -146,3 +146,20 @@ def test_one_long_host_stall_is_one_late_cycle_not_a_hundred_overruns():
 def test_a_cycle_that_always_overruns_counts_one_late_cycle_each():
     loop, seen = _late_counts(lambda k: 1_300_000, {})  # every cycle takes 1.3 periods
     assert seen[-1] == 30 and seen == list(range(31))
+
+
+def test_a_rate_across_a_self_inflicted_gap_uses_the_real_elapsed_time(control):
+    from cpmctl.runtime.estimator import EST_OK, EST_RATE, Estimator
+
+    rt = RuntimeSections()
+    raw0 = reading_of(control.model, Q0)
+    moved = (raw0[0], raw0[1] + 0.008, raw0[2], raw0[3])  # 8 mm of shoulder extension
+    # the daemon stalled 100 ms between two commands: 8 mm in 100 ms is 0.08 m/s, a real motion
+    est = Estimator(control.model.P, rt.estimator, rt.loop.period)
+    assert est.update(0, raw0, 0.0) == EST_OK
+    assert est.update(1, moved, 0.100) == EST_OK
+    # the same 8 mm between two commands 1 ms apart is 8 m/s: implausible
+    est = Estimator(control.model.P, rt.estimator, rt.loop.period)
+    assert est.update(0, raw0, 0.0) == EST_OK
+    assert est.update(1, moved, 0.001) == EST_RATE
+    assert "shoulder extension rate 8 m/s exceeds 0.25 m/s" in est.describe_rejection()

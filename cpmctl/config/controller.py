@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cpmctl.config import load_robot
 from cpmctl.config.control import ControllersSection, PathSection
+from cpmctl.config.physics import check_against_robot, check_law_bounds
 from cpmctl.config.runtime import RuntimeSections  # the daemon's sections (runtime engineer)
 from cpmctl.config.schema import build, param
-from cpmctl.config.yamlio import read_yaml
+from cpmctl.config.yamlio import read_yaml, resolve_relative
+from cpmctl.errors import ConfigError
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -28,5 +31,14 @@ class ControllerConfig(RuntimeSections):
 
 
 def load_controller(path: str) -> ControllerConfig:
-    """Read and validate controller.yaml. Raises ConfigError naming file, key path and rule."""
-    return build(ControllerConfig, read_yaml(path), str(path))
+    """Read and validate controller.yaml, its limits also against the arm in the model file it
+    names (:mod:`cpmctl.config.physics`). Raises ConfigError naming file, key path and rule."""
+    cfg = build(ControllerConfig, read_yaml(path), str(path))
+    robot = load_robot(resolve_relative(str(path), cfg.model))
+
+    def err(key: str, rule: str) -> None:
+        raise ConfigError(str(path), key, rule)
+
+    check_against_robot(cfg, robot, err)
+    check_law_bounds(cfg, err)
+    return cfg

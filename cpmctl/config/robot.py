@@ -21,6 +21,24 @@ ACTUATORS = ("shoulder", "elbow", "wrist")
 Err = Callable[[str, str], None]
 
 
+def wire_voltage_max() -> float:
+    """The largest |u| a VOLTAGE_CMD can carry [V] (firmware_protocol's message table: 14 bits
+    signed at VOLTAGE_LSB, +-32.764 V)."""
+    from firmware_protocol import MsgId
+    from firmware_protocol.messages import SPEC_BY_ID
+
+    sigs = [s for s in SPEC_BY_ID[MsgId.VOLTAGE_CMD].signals if s.unit == "V"]
+    return min(min(s.physical_max, -s.physical_min) for s in sigs)
+
+
+def _voltage_rule(v: float) -> str | None:
+    top = wire_voltage_max()
+    if not 0.0 < v <= top:
+        return (f"must be in (0, {top:g}] V: a larger voltage cannot be sent (VOLTAGE_CMD saturates at "
+                f"+-{top:g} V), got {v:g}")
+    return None
+
+
 @dataclass(frozen=True)
 class Geometry:
     d1: float = param(unit="m", rule=gt(0), doc="shoulder axis height above the base frame")
@@ -165,7 +183,9 @@ class RobotParams:
     motors: Motors
     joint_limits: JointLimits
     encoders: Encoders
-    voltage_limit: float = param(unit="V", rule=gt(0), doc="PWM amplifier saturation |u_i|")
+    voltage_limit: float = param(
+        unit="V", rule=lambda v: _voltage_rule(v), doc="PWM amplifier saturation |u_i|; at most the wire's range"
+    )
     gravity: float = param(unit="m/s^2", rule=ge(0), default=9.80665)
     description: str = param(default="")
 

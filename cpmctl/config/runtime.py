@@ -92,7 +92,8 @@ class EstimatorConfig:
         unit="m/s", default=0.25, rule=gt(0.0), doc="|d d_i / dt| above this is an implausible reading"
     )
     max_waist_rate: float = param(
-        unit="rad/s", default=3.0, rule=gt(0.0), doc="|q1'| (joint, after the worm gear) above this is implausible"
+        unit="rad/s", default=12.0, rule=gt(0.0),
+        doc="|q1'| (joint, after the worm gear) above this is implausible; the waist's top speed at 24 V is 4.8",
     )
 
 
@@ -152,7 +153,8 @@ class SafetyConfig:
     )
     controlled_stop_time: float = param(
         unit="s", default=0.3, rule=ge(0.0),
-        doc="category-1 faults hold the pose this long before 0 V and DISABLE",
+        doc="category-1 faults hold the pose this long before 0 V and DISABLE; at most 10 time constants "
+            "1 / hold.natural_frequency of the servo that stops the arm",
     )
     max_path_speed: float = param(unit="m/s", default=0.2, rule=gt(0.0), doc="largest |speed| a start may ask")
     max_bus_errors: int = param(default=1, rule=ge(1), doc="FAULT after this many CAN bus errors")
@@ -258,6 +260,25 @@ class RuntimeSections:
     state_dir: str = param(default="/var/lib/cpmctl", rule=nonempty, doc="flight-recorder dumps and telemetry")
     telemetry: TelemetryConfig = param(default=TelemetryConfig())
     recorder: RecorderConfig = param(default=RecorderConfig())
+
+
+    def _check(self, err: Err) -> None:
+        """Bounds across sections (docs/fault-policy.md)."""
+        period = self.loop.period
+        wd = self.transport.watchdog_timeout
+        st = self.safety.stale_timeout
+        if not st < wd:
+            err("safety.stale_timeout", f"must be below transport.watchdog_timeout ({wd:g} s): a dead encoder "
+                f"link must stop the arm no later than the firmware stops a dead host, got {st:g}")
+        if st < 2.0 * period:
+            err("safety.stale_timeout", f"must be at least two loop periods ({2.0 * period:g} s): the answer to a "
+                f"command arrives in the next cycle, got {st:g}")
+        tau = 1.0 / min(self.hold.natural_frequency)
+        if self.safety.controlled_stop_time > 10.0 * tau:
+            err("safety.controlled_stop_time",
+                f"must be <= {10.0 * tau:g} s, 10 time constants of the hold servo (1 / min(hold.natural_frequency)"
+                f" = {tau:g} s): the arm is stopped long before, and the actuators self-lock at 0 V; got "
+                f"{self.safety.controlled_stop_time:g}")
 
 
 RUNTIME_KEYS = tuple(RuntimeSections.__dataclass_fields__)
