@@ -142,8 +142,23 @@ safety:
   deviation_arm_fraction: 0.5  # armed once the error first falls below this fraction of the bound
   approach_timeout: 20.0       # s: the path must come within the bound by then (0 = no limit)
   singularity_margin_floor: 2.0e-3  # rcond_1(beta); above controllers.singularity.margin_floor
+  # Following error (HOLD, JOG, TRAJECTORY) and stall (every mode that drives the motors), in joint
+  # space; both FAULT at 0 V at once (FOLLOWING_ERROR, STALL), naming the joint.
+  # |q_ref - q| <= following_error_min + following_error_per_speed |q'_ref| (LinuxCNC min_ferror,
+  # ferror). In lock-step on the default plant, normal HOLD/JOG/PID motion peaks at 0.69 of this
+  # bound (a jog at 0.3 rad/s); a frozen encoder drives it to jog.max_lead and beyond.
+  following_error_min: 0.02    # rad
+  following_error_per_speed: 0.1   # s: 50 mrad at the 0.3 rad/s jog (= jog.max_lead)
+  # STALL: |u - u_g| >= stall_voltage (u_g = A^-1 G, the gravity-hold voltage, <= 1.6 V in
+  # cpm.yaml) with |q'| < stall_speed for stall_time. 6 V beyond the hold voltage moves a free
+  # actuator at ~25 mm/s (K u / B), 0.2-0.7 rad/s of joint: 10-35 x stall_speed, so a moving joint
+  # never looks stalled; normal runs reach a stall timer of 6 ms (25 x below stall_time). At 24 V
+  # for 0.15 s + the velocity filter, the shoulder travels < 0.1 rad before 0 V.
+  stall_voltage: 6.0           # V
+  stall_speed: 0.02            # rad/s
+  stall_time: 0.15             # s
   enable_timeout: 0.5          # s: the firmware must report ENABLED this soon after ENABLE
-  controlled_stop_time: 0.3    # s: category-1 faults hold the pose this long, then 0 V + DISABLE
+  controlled_stop_time: 0.3    # s: category-1 faults hold the pose this long, then 0 V + DISABLE (<= 10 / hold w)
   max_path_speed: 0.2          # m/s: the largest |speed| a start may ask
   max_bus_errors: 1            # CAN bus errors before FAULT (BUS_ERROR)
 
@@ -154,10 +169,14 @@ hold:                          # joint servo of HOLD / JOG: computed torque on t
   integral_limit: 0.02         # rad: clamp on |integral_rate * int(e) dt|
 
 jog:
-  max_joint_velocity: [0.3, 0.3, 0.3, 0.5]   # rad/s, waist, shoulder, elbow, wrist
+  # rad/s, waist, shoulder, elbow, wrist; each <= the joint's top speed at the voltage limit where
+  # it is slowest (4.8, 0.68, 0.85, 1.27 rad/s from cpm.yaml; the loader checks it)
+  max_joint_velocity: [0.3, 0.3, 0.3, 0.5]
   max_cartesian_velocity: 0.05 # m/s of the wrist point
   lease: 0.2                   # s: a jog lapses to HOLD unless renewed within this (<= 0.2)
-  max_lead: 0.05               # rad: the jog reference never runs further ahead of the arm
+  max_lead: 0.05               # rad: the jog reference never runs further ahead of the arm (the
+                               # following-error bound at the full 0.3 rad/s jog speed; a frozen
+                               # encoder is caught by the stall check: safety.stall_*)
 
 stop:                          # controlled stop (cpmctl stop, SIGTERM)
   deceleration: 0.25           # m/s^2 along the path

@@ -163,3 +163,13 @@ def test_a_rate_across_a_self_inflicted_gap_uses_the_real_elapsed_time(control):
     assert est.update(0, raw0, 0.0) == EST_OK
     assert est.update(1, moved, 0.001) == EST_RATE
     assert "shoulder extension rate 8 m/s exceeds 0.25 m/s" in est.describe_rejection()
+
+
+def test_status_text_shows_why_the_daemon_is_not_ready():
+    from cpmctl.cli.client_cmd import format_status
+
+    s = {"mode": "DISABLED", "faults": [], "not_ready": "no fresh encoder data for 20.0 ms (limit 20 ms)",
+         "loop": {"rate_hz": 1000.0, "missed_cycles": 0}, "firmware": {}, "saturation": {}}
+    text = format_status(s)
+    assert "NOT READY          no fresh encoder data for 20.0 ms (limit 20 ms)" in text
+    assert "NOT READY" not in format_status({**s, "not_ready": None})

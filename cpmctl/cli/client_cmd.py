@@ -178,6 +178,8 @@ def format_status(s: dict) -> str:
     faults = s.get("faults") or []
     listed = "; ".join(f"{f['code']}: {f['reason']}" for f in faults)
     lines.append("faults             " + (listed or "none"))
+    if s.get("not_ready"):
+        lines.append(f"NOT READY          {s['not_ready']} (start, jog and hold are refused until it clears)")
     lines.append(f"transversal error  {_num(s.get('transversal_error_mm'))} mm    "
                  f"speed {_num(s.get('speed_mm_s'), '{:.1f}')} mm/s (ref {_num(s.get('speed_ref_mm_s'), '{:.0f}')})")
     lp = s["loop"]

@@ -5,7 +5,8 @@ limit); the controller latches FAULT with it. What each fault does to the output
 
   Category 0 (0 V and firmware DISABLE in the same cycle): the data or the actuators can no longer
     be trusted -- ENCODER_STALE, ENCODER_IMPLAUSIBLE, ENCODER_FAULT, FIRMWARE_FAULT, FIRMWARE_STATE,
-    BUS_ERROR, TRANSPORT, LOOP_OVERRUN, LAW_FAULT.
+    BUS_ERROR, TRANSPORT, LOOP_OVERRUN, LAW_FAULT, FOLLOWING_ERROR, STALL (the joint-space checks
+    of :mod:`.motion_check`).
   Category 1 (controlled stop: the joint servo holds the pose reached for
     ``safety.controlled_stop_time``, then 0 V and DISABLE): sensors and actuators are fine but the
     motion is not -- JOINT_LIMIT, STROKE_LIMIT, PATH_DEVIATION, APPROACH_TIMEOUT, SINGULARITY.
@@ -16,7 +17,9 @@ generous during the initial approach from off the path: it arms only once the er
 below ``deviation_arm_fraction`` of the bound (so the overshoot of the approach does not trip it),
 and ``approach_timeout`` bounds how long that may take.
 
-Output saturation is not a fault; the controller counts it.
+Output saturation is not a fault; the controller counts it. Stale encoder data is judged by its
+age in time and is a fault only while a mode drives the motors; while DISABLED it is a not-ready
+condition (:attr:`Supervisor.not_ready`). docs/fault-policy.md gives every code's bound and default.
 """
 
 from __future__ import annotations
