@@ -52,7 +52,11 @@ def test_the_following_error_arms_only_once_inside_the_bound(model):
     ref = Q + np.array([0.0, 0.5, 0.0, 0.0])  # the PID's reference starts far off (approach)
     for _ in range(5):
         assert m.check(Q, Z, ref, Z, True, Z, T) == MC_OK
-    ref[1] = Q[1] + 0.009  # within half the bound: arms
+    spike = np.array([0.0, 100.0, 0.0, 0.0])  # a jump of the reference: a huge q'_ref for a cycle
+    assert m.check(Q, Z, ref, spike, True, Z, T) == MC_OK  # does not arm it (standstill bound)
+    ref[1] = Q[1] + 0.03
+    assert m.check(Q, Z, ref, Z, True, Z, T) == MC_OK  # still disarmed
+    ref[1] = Q[1] + 0.009  # within half the standstill bound: arms
     assert m.check(Q, Z, ref, Z, True, Z, T) == MC_OK
     ref[1] = Q[1] + 0.03
     assert m.check(Q, Z, ref, Z, True, Z, T) == MC_FOLLOWING

@@ -36,7 +36,7 @@ from cpmctl.runtime.firmware_session import FirmwareSession, fault_names
 from cpmctl.runtime.jog import Jog
 from cpmctl.runtime.mode_actions import ModeActions
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode, ModeMachine
-from cpmctl.runtime.motion_check import MC_FOLLOWING, MC_OK, MotionCheck
+from cpmctl.runtime.motion_check import MC_FOLLOWING, MC_OK, S_ARMED, S_PEAK, MotionCheck
 from cpmctl.runtime.record import R_Y, new_record
 from cpmctl.runtime.record_fill import fill_record_k
 from cpmctl.runtime.servo import (
@@ -429,8 +429,8 @@ class Controller(ModeActions):
                           "stale_ms": round(self.sup.stale_age * 1e3, 3),
                           "max_stale_ms": round(self.sup.max_stale_age * 1e3, 3)},
             "path_check_armed": self.sup.armed,
-            "motion_check": {"following_armed": bool(self.motion.S[4]), "max_stall_s": round(self.motion.max_timer, 4),
-                             "peak_following_fraction": round(float(self.motion.S[12]), 4)},
+            "motion_check": {"following_armed": bool(self.motion.S[S_ARMED]), "max_stall_s": round(self.motion.max_timer, 4),
+                             "peak_following_fraction": round(float(self.motion.S[S_PEAK]), 4)},
             "jog": {**self.jog.describe(), "lease_s": self.jog.lease, "last_lapse": self.last_lapse},
             "transitions": [t.as_dict() for t in list(self.modes.history)[-8:]],
             "cycles": self.cycles,

@@ -5,8 +5,8 @@ Two checks per joint i, each cycle (docs/fault-policy.md gives the reasoning and
 * FOLLOWING ERROR (modes with a joint reference: HOLD, JOG, TRAJECTORY), LinuxCNC's
   ``min_ferror + ferror * |v|``:  |q_ref,i - q_i| > following_error_min + following_error_per_speed *
   |q'_ref,i|.  After each mode change it arms once every joint first came within
-  ``deviation_arm_fraction`` of its bound (the PID's approach from off the path), as the
-  path-deviation check does.
+  ``deviation_arm_fraction`` of ``following_error_min`` (the PID's approach from off the path),
+  as the path-deviation check does.
 * STALL (every driving mode, PATH and STOPPING included, where the TFL law has no joint reference):
   the part of the command that asks for motion, |u_i - u_g,i| with u_g = A(q)^-1 G(q) the voltage
   that holds the arm still against gravity in the nominal model (15), is at least
@@ -75,16 +75,16 @@ def motion_check_k(q, qd, q_ref, qd_ref, has_ref, u, dt, P, C, S, work):
     """One cycle of both checks; returns MC_* (S_JOINT, S_VALUE, S_BOUND name the finding).
 
     has_ref: the mode has a joint reference (following error applies). After every mode change
-    the following error arms only once every joint first came within C_ARM_FRACTION of its bound:
+    the following error arms only once every joint first came within C_ARM_FRACTION of the
+    standstill bound C_FERR_MIN:
     at once when the reference starts at the measured pose (HOLD after a path law, JOG from rest);
     after the PID's approach from off the path; never when HOLD takes over a jog's reference that a
     frozen reading left behind (the stall check covers that case)."""
     if has_ref:
         if S[S_ARMED] == 0.0:
             inside = True
-            for i in range(4):
-                bound = C[C_FERR_MIN] + C[C_FERR_PER_SPEED] * abs(qd_ref[i])
-                if not abs(q_ref[i] - q[i]) < C[C_ARM_FRACTION] * bound:
+            for i in range(4):  # against the standstill bound: a spike of q'_ref must not arm it
+                if not abs(q_ref[i] - q[i]) < C[C_ARM_FRACTION] * C[C_FERR_MIN]:
                     inside = False
             if inside:
                 S[S_ARMED] = 1.0
