@@ -220,7 +220,7 @@ def test_cable_pull_faults_with_zero_volts_and_a_dump_then_reset_and_start_work(
     assert reply["ok"], reply
     s = wait_for(lambda: (lambda x: x if x["mode"] == "FAULT" else None)(status(sock)), 5.0, "FAULT", rig["daemon"])
     f = s["faults"][0]
-    assert f["code"] == "ENCODER_STALE" and "(limit 200)" in f["reason"]
+    assert f["code"] == "ENCODER_STALE" and "(limit 200 ms)" in f["reason"]
     assert s["u"] == [0.0, 0.0, 0.0, 0.0]  # commanded at once
     # the cable is cut, so the emulator's own watchdog (0.5 s here) takes it to 0 V
     wait_for(lambda: status(emu_sock)["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0], 10.0, "0 V at the emulator")

@@ -111,10 +111,10 @@ def test_rate_bounds_reject_jumps(est, model):
     assert est.update(2, tuple(raw)) == EST_RATE
     assert "shoulder extension rate 0.26 m/s exceeds 0.25 m/s" in est.describe_rejection()
     raw = list(reading(model.params, Q0))
-    raw[0] += 100.0 * 3.1 * PERIOD  # waist 3.1 rad/s at the joint, bound 3 rad/s
+    raw[0] += 100.0 * 12.4 * PERIOD  # waist 12.4 rad/s at the joint, bound 12 rad/s
     assert est.update(2, tuple(raw)) == EST_RATE  # seq 2 again: the rejected sample was not taken
     assert "waist rate" in est.describe_rejection()
-    assert est.update(3, tuple(raw)) == EST_OK  # the same 3.1e-3 rad over two periods: 1.55 rad/s
+    assert est.update(3, tuple(raw)) == EST_OK  # the same 12.4e-3 rad over two periods: 6.2 rad/s
 
 
 def test_non_finite_reading(est, model):
