@@ -7,12 +7,15 @@ import time
 
 import numpy as np
 
-from cpmctl.config.runtime import EstimatorConfig, HoldConfig, JogConfig
+from cpmctl.config.runtime import EstimatorConfig, HoldConfig, JogConfig, SafetyConfig
 from cpmctl.control import layout as CL
 from cpmctl.control.runner import PathFollower, PidTracker
 from cpmctl.model.layout import MOT_R, mot_index
 from cpmctl.runtime.estimator import S_LEN, estimate_k, pack_estimator
 from cpmctl.runtime.jog import JW_LEN, advance_reference_k, cartesian_joint_rates_k
+from cpmctl.runtime.motion_check import S_LEN as MC_S_LEN
+from cpmctl.runtime.motion_check import W_LEN as MC_W_LEN
+from cpmctl.runtime.motion_check import motion_check_k, pack_motion_check
 from cpmctl.runtime.record import new_record
 from cpmctl.runtime.record_fill import fill_record_k
 from cpmctl.runtime.servo import SERVO_STATE_LEN, SERVO_WORK_LEN, bumpless_integral_k, joint_servo_k, pack_servo
@@ -37,6 +40,8 @@ def warm_up(control) -> float:
     advance_reference_k(q, q.copy(), np.zeros(4), 1e-3, model.joint_limits[:, 0].copy(),
                         model.joint_limits[:, 1].copy(), 0.05, True)
     diag = np.zeros(CL.DIAG_LEN)
+    motion_check_k(q, qd, diag[CL.D_QREF : CL.D_QREF + 4], qd.copy(), True, u, 1e-3, P,
+                   pack_motion_check(SafetyConfig()), np.zeros(MC_S_LEN), np.zeros(MC_W_LEN))
     for name in control.paths:
         path = control.paths[name]
         PathFollower(P, path, control.tfl_gains("robust")).step(q, qd, 1e-3)
