@@ -52,18 +52,23 @@ def _watch_until_fault(rig, seconds):
         worst.append(status(rig["emu_sock"])["q"][SHOULDER])
         s = status(rig["sock"])
         if s["mode"] == "FAULT":
+            seen = time.monotonic()
             time.sleep(0.05)
             worst.append(status(rig["emu_sock"])["q"][SHOULDER])
-            return s, worst, lo_hi
+            return s, worst, lo_hi, seen
         time.sleep(0.01)
     raise AssertionError(f"no fault within {seconds} s of the freeze: {status(rig['sock'])['mode']}")
 
 
-def _expect_shoulder_fault(rig, s, worst, lo_hi, t_inject, mode):
+def _expect_shoulder_fault(rig, s, worst, lo_hi, seen, t_inject, mode):
     f = s["faults"][0]
     assert f["code"] in ("STALL", "FOLLOWING_ERROR") and "shoulder" in f["reason"] and mode in f["reason"], f
     assert s["u"] == [0.0, 0.0, 0.0, 0.0]
-    assert time.monotonic() - t_inject < 1.0 + 0.2  # 1 s, plus this poll's own latency on a shared machine
+    # the daemon's clock is CLOCK_MONOTONIC (its loop deadlines), the same as this process's
+    # time.monotonic(): the fault's own time, not when this test's polling happened to see it
+    print(f"{mode}: {f['code']} at {f['time'] - t_inject:.3f} s after the freeze was sent (seen after "
+          f"{seen - t_inject:.3f} s): {f['reason']}")
+    assert 0.0 < f["time"] - t_inject <= 1.0
     assert lo_hi[0] <= min(worst) and max(worst) <= lo_hi[1], (worst, lo_hi)
     wait_for(lambda: status(rig["emu_sock"])["applied_voltage_V"] == [0.0, 0.0, 0.0, 0.0], 2.0, "0 V at the plant")
 
@@ -74,14 +79,14 @@ def test_a_frozen_shoulder_encoder_during_a_real_jog_faults_within_1_s(rig):
     try:
         wait_for(lambda: status(sock)["mode"] == "JOG", 20.0, "JOG", rig["daemon"])
         time.sleep(0.3)
+        t0 = time.monotonic()
         assert emulator_inject(rig["emu_sock"], kind="freeze_encoder", axis=SHOULDER, count=10**6,
                                detected=False)["ok"]
-        t0 = time.monotonic()
-        s, worst, lo_hi = _watch_until_fault(rig, 2.0)
+        s, worst, lo_hi, seen = _watch_until_fault(rig, 10.0)
     finally:
         p.kill()
         p.wait(5)
-    _expect_shoulder_fault(rig, s, worst, lo_hi, t0, "JOG")
+    _expect_shoulder_fault(rig, s, worst, lo_hi, seen, t0, "JOG")
 
 
 def test_a_frozen_shoulder_encoder_while_following_a_real_path_faults_within_1_s(rig):
@@ -94,7 +99,7 @@ def test_a_frozen_shoulder_encoder_while_following_a_real_path_faults_within_1_s
     assert r.returncode == 0, r.stderr
     wait_for(lambda: status(sock)["path_check_armed"], 30.0, "convergence onto the path", rig["daemon"])
     time.sleep(1.0)
-    assert emulator_inject(emu_sock, kind="freeze_encoder", axis=SHOULDER, count=10**6, detected=False)["ok"]
     t0 = time.monotonic()
-    s, worst, lo_hi = _watch_until_fault(rig, 2.0)
-    _expect_shoulder_fault(rig, s, worst, lo_hi, t0, "PATH")
+    assert emulator_inject(emu_sock, kind="freeze_encoder", axis=SHOULDER, count=10**6, detected=False)["ok"]
+    s, worst, lo_hi, seen = _watch_until_fault(rig, 10.0)
+    _expect_shoulder_fault(rig, s, worst, lo_hi, seen, t0, "PATH")
