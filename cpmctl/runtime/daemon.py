@@ -194,7 +194,7 @@ class Daemon:
             self._emergency()
             self.exit_code = 1
             return False
-        healthy = tm.consecutive_misses < max(1, self.rt.loop.max_consecutive_misses // 2)
+        healthy = tm.late_cycles < max(1, self.rt.loop.max_consecutive_misses // 2)  # late cycles, as LOOP_OVERRUN
         self.pinger.maybe_ping(now, healthy)
         if ctl.modes.count != self._last_mode_count:
             self._last_mode_count = ctl.modes.count
