@@ -44,7 +44,8 @@ S_VALUE = 6  # |e| [rad] or |u - u_g| [V]
 S_BOUND = 7  # the bound [rad] or |q'| [rad/s]
 S_UG = 8  # (4) u_g of this cycle [V]
 S_PEAK = 12  # the largest |e_i| / bound_i seen while armed (how close normal motion comes)
-S_LEN = 13
+S_MAX_TIMER = 13  # the longest stall timer seen [s] (how close normal motion comes)
+S_LEN = 14
 
 # --- work ---------------------------------------------------------------------------------------------
 W_G = 0  # (4) G(q)
@@ -105,6 +106,8 @@ def motion_check_k(q, qd, q_ref, qd_ref, has_ref, u, dt, P, C, S, work):
         push = abs(u[i] - ug[i])
         if push >= C[C_STALL_VOLTAGE] and abs(qd[i]) < C[C_STALL_SPEED]:
             S[S_TIMER + i] += dt
+            if S[S_TIMER + i] > S[S_MAX_TIMER]:
+                S[S_MAX_TIMER] = S[S_TIMER + i]
             if S[S_TIMER + i] >= C[C_STALL_TIME] - 1e-9:
                 S[S_JOINT] = i
                 S[S_VALUE] = push
@@ -138,7 +141,11 @@ class MotionCheck:
         self.C = pack_motion_check(cfg)
         self.S = np.zeros(S_LEN)
         self.work = np.zeros(W_LEN)
-        self.max_timer = 0.0  # s, the longest stall seen (status; tuning of stall_time)
+
+    @property
+    def max_timer(self) -> float:
+        """The longest stall timer seen [s] (status; how close normal motion comes to stall_time)."""
+        return float(self.S[S_MAX_TIMER])
 
     def restart(self) -> None:
         """A new mode or reference: disarm the following error, clear the stall timers."""
@@ -146,11 +153,7 @@ class MotionCheck:
         self.S[S_ARMED] = 0.0
 
     def check(self, q, qd, q_ref, qd_ref, has_ref: bool, u, dt: float) -> int:
-        code = motion_check_k(q, qd, q_ref, qd_ref, has_ref, u, dt, self.P, self.C, self.S, self.work)
-        t = float(self.S[S_TIMER : S_TIMER + 4].max())
-        if t > self.max_timer:
-            self.max_timer = t
-        return code
+        return motion_check_k(q, qd, q_ref, qd_ref, has_ref, u, dt, self.P, self.C, self.S, self.work)
 
     def describe(self, code: int) -> str:
         """One line naming the joint, the value and the bound of the last finding."""
