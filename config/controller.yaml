@@ -99,7 +99,7 @@ loop:
   # many periods it skipped: one 100 ms host stall is one late wake, not 100 overruns (a stall
   # longer than transport.watchdog_timeout trips the firmware's watchdog: 0 V, latched WATCHDOG).
   # 20 late cycles in a row is >= 40 ms at half the rate or worse; the host's 2-5 ms hiccups are
-  # single late cycles followed by on-time ones.
+  # single late cycles followed by on-time ones. Checked only while a mode drives the motors.
   max_consecutive_misses: 20
   realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
     sched_fifo: false

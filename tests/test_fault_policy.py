@@ -173,3 +173,17 @@ def test_status_text_shows_why_the_daemon_is_not_ready():
     text = format_status(s)
     assert "NOT READY          no fresh encoder data for 20.0 ms (limit 20 ms)" in text
     assert "NOT READY" not in format_status({**s, "not_ready": None})
+
+
+def test_overruns_fault_only_while_driving(rig):
+    from cpmctl.runtime.loop import LoopTiming
+
+    ctl, fw, run = rig
+    ctl.timing = LoopTiming()
+    ctl.timing.late_cycles = ctl.rt.loop.max_consecutive_misses  # a loop that cannot keep its rate ...
+    run(5)
+    assert ctl.modes.mode == Mode.DISABLED and not ctl.faults  # ... at 0 V endangers nothing
+    assert ctl.request({"cmd": "hold"})["ok"]
+    run(1)
+    assert ctl.modes.mode == Mode.FAULT and ctl.faults[0].code.name == "LOOP_OVERRUN"
+    assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]

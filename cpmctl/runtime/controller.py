@@ -247,7 +247,7 @@ class Controller(ModeActions):
         fw = self.fw
         mode = self.modes.mode
         tm = self.timing
-        if tm is not None and tm.late_cycles:
+        if tm is not None and tm.late_cycles and mode in ACTIVE:  # at 0 V a slow loop endangers nothing
             f = self.sup.overrun(tm.late_cycles, self.rt.loop.max_consecutive_misses, now)
             if f:
                 self._fault(f.code, f.reason, now)
