@@ -26,6 +26,7 @@ from cpmctl.config.runtime import SafetyConfig
 from cpmctl.model.actuators import actuator_maps_k
 from cpmctl.model.layout import MOT_K, MOT_R, MOT_RHO, N_ACTUATORS, mot_index
 from cpmctl.model.rigid_body import rb_gravity
+from cpmctl.runtime.supervisor import JOINT_NAMES
 
 # --- parameters C ----------------------------------------------------------------------------------
 C_FERR_MIN = 0  # [rad]
@@ -129,9 +130,6 @@ def pack_motion_check(cfg: SafetyConfig) -> np.ndarray:
     return C
 
 
-JOINTS = ("waist", "shoulder", "elbow", "wrist")
-
-
 class MotionCheck:
     """Stateful wrapper: ``check(...)`` per driving cycle, ``restart()`` on every mode change."""
 
@@ -159,7 +157,7 @@ class MotionCheck:
         """One line naming the joint, the value and the bound of the last finding."""
         S, cfg = self.S, self.cfg
         i = int(S[S_JOINT])
-        name = f"{JOINTS[i]} joint q{i + 1}"
+        name = f"{JOINT_NAMES[i]} joint q{i + 1}"
         if code == MC_FOLLOWING:
             return (f"{name} following error {S[S_VALUE]:.4f} rad exceeds the bound {S[S_BOUND]:.4f} rad "
                     f"({cfg.following_error_min:g} rad + {cfg.following_error_per_speed:g} s x |q'_ref|)")
