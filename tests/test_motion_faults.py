@@ -1,7 +1,7 @@
 """Following error and stall detection (issue 11 item 2), lock-step against the in-process
 emulator with the DEFAULT uncertain plant: with the shoulder encoder frozen (``freeze_encoder``,
-undetected by the firmware), a jog, a hold and a path run each end in a latched fault at 0 V
-within 1 s, naming the shoulder, while the TRUE shoulder (the emulator's plant) stays inside its
+undetected by the firmware), a jog, a hold, a path run, a controlled stop and the PID's trajectory
+tracking each end in a latched fault at 0 V within 1 s, naming the shoulder and the mode, while the TRUE shoulder (the emulator's plant) stays inside its
 joint limits. Without the fault, the same runs stay fault-free (the no-false-alarm side is
 covered by every other lock-step test, which runs with these checks on)."""
 
@@ -17,6 +17,7 @@ from cpmctl.config.runtime import runtime_sections
 from cpmctl.emulator.inprocess import InProcessEmulator
 from cpmctl.runtime.controller import Controller
 from cpmctl.runtime.modes import Mode
+from cpmctl.runtime.motion_check import S_ARMED
 
 SHOULDER = 1
 FREEZE = FaultSpec(kind="freeze_encoder", at_cycle=0, count=10**6, axis=SHOULDER, detected=False)
@@ -94,3 +95,25 @@ def test_a_frozen_shoulder_encoder_while_following_a_path_faults_within_1_s(rig)
     run(4.0)  # onto the circle and along it
     assert ctl.sup.armed
     freeze_and_expect_fault(Mode.PATH)
+
+
+def test_a_frozen_shoulder_encoder_during_a_controlled_stop_faults_within_1_s(rig):
+    ctl, emu, run, freeze_and_expect_fault = rig
+    assert ctl.request({"cmd": "start", "path": "paper-fig3", "controller": "robust"})["ok"]
+    run(4.0)
+    assert ctl.request({"cmd": "stop"})["ok"]  # ramps 100 mm/s to 0 in 0.4 s on the path
+    run(0.01)
+    freeze_and_expect_fault(Mode.STOPPING)
+
+
+def test_a_frozen_shoulder_encoder_during_pid_trajectory_tracking_faults_within_1_s(rig):
+    ctl, emu, run, freeze_and_expect_fault = rig
+    assert ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "robust"})["ok"]
+    run(5.0)  # onto the circle (the PID baseline has no approach of its own)
+    assert ctl.request({"cmd": "stop"})["ok"]
+    run(1.5)
+    assert ctl.modes.mode == Mode.HOLD
+    assert ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "pid"})["ok"]
+    run(2.0)
+    assert ctl.motion.S[S_ARMED] == 1.0  # the following error is armed
+    freeze_and_expect_fault(Mode.TRAJECTORY)
