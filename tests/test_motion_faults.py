@@ -1,8 +1,8 @@
 """Following error and stall detection (issue 11 item 2), lock-step against the in-process
 emulator with the DEFAULT uncertain plant: with the shoulder encoder frozen (``freeze_encoder``,
 undetected by the firmware), a jog, a hold, a path run, a controlled stop and the PID's trajectory
-tracking each end in a latched fault at 0 V within 1 s, naming the shoulder and the mode, while the TRUE shoulder (the emulator's plant) stays inside its
-joint limits. Without the fault, the same runs stay fault-free (the no-false-alarm side is
+tracking each end in a latched fault at 0 V within 1 s, naming the shoulder and the mode, while
+the TRUE shoulder (the emulator's plant) stays inside its joint limits. Without the fault, the same runs stay fault-free (the no-false-alarm side is
 covered by every other lock-step test, which runs with these checks on)."""
 
 from __future__ import annotations
