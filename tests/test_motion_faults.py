@@ -2,8 +2,9 @@
 emulator with the DEFAULT uncertain plant: with the shoulder encoder frozen (``freeze_encoder``,
 undetected by the firmware), a jog, a hold, a path run, a controlled stop and the PID's trajectory
 tracking each end in a latched fault at 0 V within 1 s, naming the shoulder and the mode, while
-the TRUE shoulder (the emulator's plant) stays inside its joint limits. Without the fault, the same runs stay fault-free (the no-false-alarm side is
-covered by every other lock-step test, which runs with these checks on)."""
+the TRUE shoulder (the emulator's plant) stays inside its joint limits. Without the fault, the
+same runs stay fault-free (the no-false-alarm side is covered by every other lock-step test,
+which runs with these checks on)."""
 
 from __future__ import annotations
 
