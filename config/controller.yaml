@@ -93,7 +93,14 @@ loop:
   # a 200 us spin gave period_error_us_p99 380-810 us and a busy-wait ~1 us. The loop thread then
   # takes one core; on a PREEMPT_RT machine, or to share a development machine, 200 is enough.
   spin_us: 950.0
-  max_consecutive_misses: 20   # FAULT (LOOP_OVERRUN) after this many consecutive missed cycles
+  # LOOP_OVERRUN protects against a loop that can no longer keep its rate (a cycle that takes
+  # longer than the period, again and again): the sampled-data laws and the 50 Hz velocity filter
+  # are tuned for 1 kHz. It counts consecutive CYCLES that missed a deadline, each once however
+  # many periods it skipped: one 100 ms host stall is one late wake, not 100 overruns (a stall
+  # longer than transport.watchdog_timeout trips the firmware's watchdog: 0 V, latched WATCHDOG).
+  # 20 late cycles in a row is >= 40 ms at half the rate or worse; the host's 2-5 ms hiccups are
+  # single late cycles followed by on-time ones. Checked only while a mode drives the motors.
+  max_consecutive_misses: 20
   realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
     sched_fifo: false
     priority: 80
@@ -103,11 +110,31 @@ loop:
 estimator:
   velocity_cutoff_hz: 50.0     # first-order low-pass of the finite difference (2 um / 1 ms = 2 mm/s per count)
   stroke_tolerance: 0.001      # m: a reading further outside the stroke is implausible
-  max_extension_rate: 0.25     # m/s: a faster change of d_i between samples is implausible
-  max_waist_rate: 3.0          # rad/s (joint)
+  # The rate checks reject a reading the arm cannot produce (an encoder glitch, a miscount, a bad
+  # frame that passed the CRC) before it enters q and is differentiated into a voltage kick. They
+  # must sit ABOVE every real motion: the no-load top speed at the 24 V voltage_limit (motor
+  # equations (13), K V / B) is 0.102 m/s of extension and 4.8 rad/s at the waist; x2.5 covers a
+  # gravity load that helps (<= 1.6 V of 24) and the model's uncertainty (B / K up to 40 % off).
+  # The loader refuses values outside 2..20 x the top speed. The rate uses the real time between
+  # the commands the two samples answer, so a stall of the daemon does not inflate it.
+  max_extension_rate: 0.25     # m/s (2.5 x 0.102): 0.25 mm per 1 ms sample
+  max_waist_rate: 12.0         # rad/s, joint (2.5 x 4.8)
 
 safety:
-  stale_cycles: 5              # FAULT (ENCODER_STALE) after this many cycles without fresh encoder data
+  # Encoder data older than stale_timeout is ENCODER_STALE (0 V, latched) while a mode drives the
+  # motors; while DISABLED it only makes the daemon NOT READY (status.not_ready; start, jog and hold
+  # refused) and clears with the next fresh sample. The age counts at most one period per cycle:
+  # a gap the daemon's own loop caused (a cycle `now` more than a period after the previous one;
+  # nothing was sent, so nothing could be answered) is not blamed on the encoder. Why 20 ms:
+  # - below the firmware watchdog (transport.watchdog_timeout, 50 ms), which guards the other
+  #   direction (host silent): a dead encoder link must stop the arm no later than a dead host
+  #   would (the config loader refuses stale_timeout >= watchdog_timeout);
+  # - driving blind at the actuators' top speed at 24 V (K V / B = 0.10 m/s of extension, 4.8
+  #   rad/s at the waist) for 20 ms moves an extension 2 mm, the waist 0.1 rad: the soft limits'
+  #   2 mm stroke margin still holds;
+  # - well above this VM's frequent 2-5 ms losses of a core (tools: stall-probe), which are
+  #   not-ready blips, never faults, while idle.
+  stale_timeout: 0.02          # s
   joint_limit_tolerance: 0.0   # rad: soft joint limits = cpm.yaml joint_limits widened by this
   stroke_margin: 0.002         # m: soft stroke limits = the stroke shrunk by this
   deviation_limit: 0.010       # m: following error on the transversal error at standstill ...
@@ -115,8 +142,23 @@ safety:
   deviation_arm_fraction: 0.5  # armed once the error first falls below this fraction of the bound
   approach_timeout: 20.0       # s: the path must come within the bound by then (0 = no limit)
   singularity_margin_floor: 2.0e-3  # rcond_1(beta); above controllers.singularity.margin_floor
+  # Following error (HOLD, JOG, TRAJECTORY) and stall (every mode that drives the motors), in joint
+  # space; both FAULT at 0 V at once (FOLLOWING_ERROR, STALL), naming the joint.
+  # |q_ref - q| <= following_error_min + following_error_per_speed |q'_ref| (LinuxCNC min_ferror,
+  # ferror). In lock-step on the default plant, normal HOLD/JOG/PID motion peaks at 0.69 of this
+  # bound (a jog at 0.3 rad/s); a frozen encoder drives it to jog.max_lead and beyond.
+  following_error_min: 0.02    # rad
+  following_error_per_speed: 0.1   # s: 50 mrad at the 0.3 rad/s jog (= jog.max_lead)
+  # STALL: |u - u_g| >= stall_voltage (u_g = A^-1 G, the gravity-hold voltage, <= 1.6 V in
+  # cpm.yaml) with |q'| < stall_speed for stall_time. 6 V beyond the hold voltage moves a free
+  # actuator at ~25 mm/s (K u / B), 0.2-0.7 rad/s of joint: 10-35 x stall_speed, so a moving joint
+  # never looks stalled; normal runs reach a stall timer of 6 ms (25 x below stall_time). At 24 V
+  # for 0.15 s + the velocity filter, the shoulder travels < 0.1 rad before 0 V.
+  stall_voltage: 6.0           # V
+  stall_speed: 0.02            # rad/s
+  stall_time: 0.15             # s
   enable_timeout: 0.5          # s: the firmware must report ENABLED this soon after ENABLE
-  controlled_stop_time: 0.3    # s: category-1 faults hold the pose this long, then 0 V + DISABLE
+  controlled_stop_time: 0.3    # s: category-1 faults hold the pose this long, then 0 V + DISABLE (<= 10 / hold w)
   max_path_speed: 0.2          # m/s: the largest |speed| a start may ask
   max_bus_errors: 1            # CAN bus errors before FAULT (BUS_ERROR)
 
@@ -127,10 +169,14 @@ hold:                          # joint servo of HOLD / JOG: computed torque on t
   integral_limit: 0.02         # rad: clamp on |integral_rate * int(e) dt|
 
 jog:
-  max_joint_velocity: [0.3, 0.3, 0.3, 0.5]   # rad/s, waist, shoulder, elbow, wrist
+  # rad/s, waist, shoulder, elbow, wrist; each <= the joint's top speed at the voltage limit where
+  # it is slowest (4.8, 0.68, 0.85, 1.27 rad/s from cpm.yaml; the loader checks it)
+  max_joint_velocity: [0.3, 0.3, 0.3, 0.5]
   max_cartesian_velocity: 0.05 # m/s of the wrist point
   lease: 0.2                   # s: a jog lapses to HOLD unless renewed within this (<= 0.2)
-  max_lead: 0.05               # rad: the jog reference never runs further ahead of the arm
+  max_lead: 0.05               # rad: the jog reference never runs further ahead of the arm (the
+                               # following-error bound at the full 0.3 rad/s jog speed; a frozen
+                               # encoder is caught by the stall check: safety.stall_*)
 
 stop:                          # controlled stop (cpmctl stop, SIGTERM)
   deceleration: 0.25           # m/s^2 along the path

@@ -144,9 +144,13 @@ def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     # A shared 2-core machine runs the emulator, the daemon and other work: no spinning, and
     # limits that tolerate a descheduled process (the checks themselves are tested in-process).
     data["loop"]["spin_us"] = 0.0
+    # the loop here really misses 20 deadlines in a row now and then (other work on 2 cores, no
+    # spin): LOOP_OVERRUN itself is tested on a fake clock (test_fault_policy, test_runtime_controller)
     data["loop"]["max_consecutive_misses"] = 1000
-    data["safety"]["stale_cycles"] = 200
-    data["transport"]["watchdog_timeout"] = 0.5
+    # other agents deschedule the emulator ALONE for 30-110 ms here (real firmware never stalls);
+    # the daemon's own stalls are already not blamed on the encoder, so only that needs room
+    data["safety"]["stale_timeout"] = 0.2
+    data["transport"]["watchdog_timeout"] = 0.5  # stays above stale_timeout, as the loader requires
     # A descheduled real-time emulator shares the periods it missed out among the commands it
     # finds queued (one period each), but when the daemon was descheduled too, the commands it
     # sent before and after its own stall arrive together and one reply still carries many
@@ -155,7 +159,7 @@ def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     # broken encoder. Likewise pyserial reports a write that finished while this process was
     # descheduled for over 0.2 s as timed out (slcan): not a bus error on this machine.
     data["safety"]["max_bus_errors"] = 1000
-    data["estimator"]["max_extension_rate"] = 5.0
+    data["estimator"]["max_extension_rate"] = 2.0  # the largest the loader accepts (20 x the top speed)
     data["estimator"]["max_waist_rate"] = 50.0
     for key, value in sections.items():
         if isinstance(value, dict):

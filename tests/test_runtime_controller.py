@@ -154,7 +154,7 @@ def _posted(ctl, req):
 
 
 def test_a_cable_pull_faults_after_the_configured_cycles_with_zero_volts(control):
-    ctl, fw = make(control, stale_cycles=4)
+    ctl, fw = make(control, stale_timeout=4 * T)
     ctl.request({"cmd": "hold"})
     run(ctl, fw, 10)
     fw.silent = True
@@ -169,11 +169,12 @@ def test_a_cable_pull_faults_after_the_configured_cycles_with_zero_volts(control
     assert fw.commands(fw.cycle) == [CommandCode.DISABLE]
     assert fw.cycle - pulled == 4
     status = ctl.status()
-    assert status["faults"][0]["code"] == "ENCODER_STALE" and "4 cycles" in status["faults"][0]["reason"]
+    assert status["faults"][0]["code"] == "ENCODER_STALE" and "4.0 ms (limit 4 ms)" in status["faults"][0]["reason"]
 
 
 def test_fault_latches_until_reset_then_start_is_accepted_again(control):
-    ctl, fw = make(control, stale_cycles=2)
+    ctl, fw = make(control, stale_timeout=2 * T)
+    ctl.request({"cmd": "hold"})
     fw.silent = True
     run(ctl, fw, 3)
     assert ctl.modes.mode == Mode.FAULT
@@ -239,7 +240,9 @@ def test_jog_lease_lapses_to_hold_within_lease_plus_one_period(control):
 
 
 def test_renewing_keeps_the_jog_alive(control):
-    ctl, fw = make(control)
+    # following error and stall relaxed: the double's arm never moves, so a 0.75 s jog against it
+    # IS a stall (both tested in test_motion_faults.py); only the lease is under test here
+    ctl, fw = make(control, stall_time=10.0, following_error_min=1.0)
     ctl.request({"cmd": "jog", "axis": "z", "velocity": 0.02})
     for _ in range(5):
         run(ctl, fw, 150)
@@ -345,10 +348,10 @@ def test_consecutive_loop_overruns_latch_loop_overrun(control):
     ctl, fw = make(control)
     ctl.timing = LoopTiming()
     ctl.request({"cmd": "hold"})
-    ctl.timing.consecutive_misses = ctl.rt.loop.max_consecutive_misses - 1
+    ctl.timing.late_cycles = ctl.rt.loop.max_consecutive_misses - 1
     run(ctl, fw, 3)
     assert ctl.modes.mode == Mode.HOLD
-    ctl.timing.consecutive_misses = ctl.rt.loop.max_consecutive_misses
+    ctl.timing.late_cycles = ctl.rt.loop.max_consecutive_misses
     run(ctl, fw, 1)
     assert ctl.modes.mode == Mode.FAULT and ctl.faults[0].code.name == "LOOP_OVERRUN"
     assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]

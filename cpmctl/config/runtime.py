@@ -61,7 +61,9 @@ class LoopConfig:
             "suits a PREEMPT_RT or shared machine, config/controller.yaml ships 950 (a busy-wait) for VMs",
     )
     max_consecutive_misses: int = param(
-        default=20, rule=ge(1), doc="FAULT after this many consecutive missed cycles (overruns)"
+        default=20, rule=ge(1),
+        doc="FAULT (LOOP_OVERRUN) after this many consecutive cycles that missed their deadline, each counted "
+            "once however many periods it skipped",
     )
     realtime: RealtimeConfig = param(default=RealtimeConfig())
 
@@ -91,7 +93,8 @@ class EstimatorConfig:
         unit="m/s", default=0.25, rule=gt(0.0), doc="|d d_i / dt| above this is an implausible reading"
     )
     max_waist_rate: float = param(
-        unit="rad/s", default=3.0, rule=gt(0.0), doc="|q1'| (joint, after the worm gear) above this is implausible"
+        unit="rad/s", default=12.0, rule=gt(0.0),
+        doc="|q1'| (joint, after the worm gear) above this is implausible; the waist's top speed at 24 V is 4.8",
     )
 
 
@@ -99,7 +102,11 @@ class EstimatorConfig:
 class SafetyConfig:
     """The supervisor's limits; each violation latches FAULT with a code and a reason."""
 
-    stale_cycles: int = param(default=5, rule=ge(1), doc="FAULT after this many cycles without fresh encoder data")
+    stale_timeout: float = param(
+        unit="s", default=0.02, rule=gt(0.0),
+        doc="encoder data older than this (the loop's own lateness not counted) is ENCODER_STALE while a mode "
+            "drives the motors, and not-ready while disabled; below transport.watchdog_timeout",
+    )
     joint_limit_tolerance: float = param(
         unit="rad", default=0.0, rule=ge(0.0), doc="soft joint limits = cpm.yaml joint_limits widened by this"
     )
@@ -125,12 +132,30 @@ class SafetyConfig:
         doc="FAULT (controlled stop) when rcond_1(beta) (TFL) or rcond_1(J) (PID) falls below this; keep it "
         "above controllers.singularity.margin_floor so the supervisor acts before the law zeroes u",
     )
+    following_error_min: float = param(
+        unit="rad", default=0.02, rule=gt(0.0),
+        doc="joint following error bound at standstill (LinuxCNC min_ferror): HOLD, JOG, TRAJECTORY",
+    )
+    following_error_per_speed: float = param(
+        unit="s", default=0.1, rule=ge(0.0), doc="the bound grows by this times |q'_ref| (LinuxCNC ferror)"
+    )
+    stall_voltage: float = param(
+        unit="V", default=6.0, rule=gt(0.0),
+        doc="a command this far beyond the gravity-hold voltage asks for motion (stall check)",
+    )
+    stall_speed: float = param(
+        unit="rad/s", default=0.02, rule=gt(0.0), doc="|q'| below this is no measured motion (stall check)"
+    )
+    stall_time: float = param(
+        unit="s", default=0.15, rule=gt(0.0), doc="STALL after a large command with no motion for this long"
+    )
     enable_timeout: float = param(
         unit="s", default=0.5, rule=gt(0.0), doc="the firmware must report ENABLED this soon after ENABLE"
     )
     controlled_stop_time: float = param(
         unit="s", default=0.3, rule=ge(0.0),
-        doc="category-1 faults hold the pose this long before 0 V and DISABLE",
+        doc="category-1 faults hold the pose this long before 0 V and DISABLE; at most 10 time constants "
+            "1 / hold.natural_frequency of the servo that stops the arm",
     )
     max_path_speed: float = param(unit="m/s", default=0.2, rule=gt(0.0), doc="largest |speed| a start may ask")
     max_bus_errors: int = param(default=1, rule=ge(1), doc="FAULT after this many CAN bus errors")
@@ -322,6 +347,25 @@ class RuntimeSections:
     state_dir: str = param(default="/var/lib/cpmctl", rule=nonempty, doc="flight-recorder dumps and telemetry")
     telemetry: TelemetryConfig = param(default=TelemetryConfig())
     recorder: RecorderConfig = param(default=RecorderConfig())
+
+
+    def _check(self, err: Err) -> None:
+        """Bounds across sections (docs/fault-policy.md)."""
+        period = self.loop.period
+        wd = self.transport.watchdog_timeout
+        st = self.safety.stale_timeout
+        if not st < wd:
+            err("safety.stale_timeout", f"must be below transport.watchdog_timeout ({wd:g} s): a dead encoder "
+                f"link must stop the arm no later than the firmware stops a dead host, got {st:g}")
+        if st < 2.0 * period:
+            err("safety.stale_timeout", f"must be at least two loop periods ({2.0 * period:g} s): the answer to a "
+                f"command arrives in the next cycle, got {st:g}")
+        tau = 1.0 / min(self.hold.natural_frequency)
+        if self.safety.controlled_stop_time > 10.0 * tau:
+            err("safety.controlled_stop_time",
+                f"must be <= {10.0 * tau:g} s, 10 time constants of the hold servo (1 / min(hold.natural_frequency)"
+                f" = {tau:g} s): the arm is stopped long before, and the actuators self-lock at 0 V; got "
+                f"{self.safety.controlled_stop_time:g}")
 
 
 RUNTIME_KEYS = tuple(RuntimeSections.__dataclass_fields__)

@@ -229,8 +229,9 @@ class Daemon:
             self._emergency()
             self.exit_code = 1
             return False
-        # WATCHDOG=1 only while both the loop keeps its deadlines and the command path turns
-        healthy = tm.consecutive_misses < max(1, self.rt.loop.max_consecutive_misses // 2) and command_path
+        # WATCHDOG=1 only while both the loop keeps its deadlines (late cycles, as LOOP_OVERRUN counts
+        # them) and the command path turns
+        healthy = tm.late_cycles < max(1, self.rt.loop.max_consecutive_misses // 2) and command_path
         self.pinger.maybe_ping(now, healthy)
         if ctl.modes.count != self._last_mode_count:
             self._last_mode_count = ctl.modes.count

@@ -58,6 +58,9 @@ class ModeActions:
             return self._reset(now)
         if mode == Mode.FAULT:
             return self._refuse(f"{name}: in FAULT ({self._fault_line()}); reset first")
+        if name in ("hold", "start", "jog") and mode == Mode.DISABLED and self.sup.not_ready and not cmd.jog_stop:
+            return self._refuse(f"{name}: not ready: {self.sup.not_ready}; refused until the encoder "
+                                "data is fresh again (check the firmware link)")
         if name == "hold":
             if mode == Mode.HOLD:
                 return self._ok()
@@ -98,6 +101,7 @@ class ModeActions:
     def _go(self, new: Mode, reason: str, now: float, fault: str | None = None) -> None:
         old = self.modes.mode
         self.modes.transition(new, reason, now, fault)
+        self.motion.restart()
         if old not in ACTIVE and new in ACTIVE:
             self.fw.command(CommandCode.ENABLE)
             self.enabled_at = now
