@@ -380,7 +380,7 @@ class Controller(ModeActions):
         """Following error (modes with a joint reference) and stall (all driving modes)."""
         mode = self.modes.mode
         run = self.run
-        if mode in (Mode.HOLD, Mode.JOG):
+        if mode in (Mode.HOLD, Mode.JOG) or self.approach is not None:  # the servo's reference (approach too)
             q_ref, qd_ref, has_ref = self.q_ref, self.qd_ref, True
         elif run is not None and run.controller == "pid":  # TRAJECTORY, or STOPPING on the PID
             q_ref, qd_ref = self.diag[CL.D_QREF : CL.D_QREF + 4], self._pid_qd_ref
