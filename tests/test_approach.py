@@ -10,7 +10,7 @@ import pytest
 from test_runtime_controller import FirmwareDouble, reading_of, run
 
 from cpmctl.config.control import load_control
-from cpmctl.config.runtime import ApproachConfig, RuntimeSections
+from cpmctl.config.runtime import ApproachConfig, RuntimeSections, SafetyConfig
 from cpmctl.control.approach import PL_T, nearest_circle_point, plan_move, reference_k, target_pose
 from cpmctl.model.kinematics import wrist_output_k
 from cpmctl.runtime.controller import Controller
@@ -93,10 +93,15 @@ def test_a_tiny_move_is_short_and_still_within_the_bounds(control):
     assert np.all(np.abs(acc).max(axis=0) <= np.asarray(cfg.max_joint_acceleration) * 1.001)
 
 
+# Following error and stall relaxed: the double's arm never moves, so any approach against it is a
+# stall and a growing following error by construction (tests/test_motion_faults.py tests those).
+RELAXED = RuntimeSections(safety=SafetyConfig(stall_time=30.0, following_error_min=10.0))
+
+
 def _at_rest_pose(control, rt=None):
     fw = FirmwareDouble(reading_of(control.model, REST))
     fw.open()
-    ctl = Controller(control, rt or RuntimeSections(), fw)
+    ctl = Controller(control, rt or RELAXED, fw)
     ctl.handshake(sleep=lambda s: None)
     return ctl, fw
 
