@@ -21,16 +21,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import socket
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 from cpmctl.bench.cycle import DEFAULT_CONTROLLER, DEFAULT_EMULATOR, PATH_NAME, BenchUnavailable, _log
+from cpmctl.bench.topology import Topology
 
 
 def run_realtime(
@@ -93,31 +90,10 @@ def _one_run(seconds: float, ctl_path: str, emu_path: str, transport: str, fifo_
              busy_poll: bool, tmp: str, ready_timeout: float) -> dict:
     from cpmctl import ipc
 
-    os.makedirs(tmp)
-    procs: list[_Proc] = []
-    link, emu_sock, ctl_sock = f"{tmp}/dev", f"{tmp}/emu.sock", f"{tmp}/ctl.sock"
-    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-    notify.bind(f"{tmp}/notify")
-    cli = [sys.executable, "-m", "cpmctl"]
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    env.pop("NOTIFY_SOCKET", None)
-    link_args = ["--transport", "serial", "--port", link]
-    if transport == "slcan":
-        link_args = ["--transport", "can", "--can-interface", "slcan", "--can-channel", link]
-    try:
-        emu = _Proc([*cli, "emulator", "--config", emu_path, "--transport", transport, "--link", link,
-                     "--socket", emu_sock, "--clock", "realtime", *(["--busy-poll"] if busy_poll else [])],
-                    env, f"{tmp}/emulator.log", "the emulator")
-        procs.append(emu)
-        if fifo_priority is not None:  # the emulator stands in for firmware: it must not be starved either
-            _set_fifo(emu.popen.pid, max(1, fifo_priority - 1))
-        _wait_for(lambda: os.path.exists(link) and os.path.exists(emu_sock), 60.0, emu)
-        _log(f"emulator up on {transport}; starting the daemon")
-        daemon = _Proc([*cli, "daemon", "--config", ctl_path, *link_args, "--socket", ctl_sock,
-                        "--state-dir", f"{tmp}/state"],
-                       dict(env, NOTIFY_SOCKET=f"{tmp}/notify"), f"{tmp}/daemon.log", "the daemon")
-        procs.append(daemon)
-        _wait_ready(notify, ready_timeout, daemon)
+    emu_fifo = None if fifo_priority is None else max(1, fifo_priority - 1)
+    with Topology(tmp, ctl_path, emu_path, transport, emulator_fifo_priority=emu_fifo,
+                  emulator_busy_poll=busy_poll, ready_timeout=ready_timeout) as topo:
+        ctl_sock = topo.ctl_sock
         start = {"cmd": "start", "path": PATH_NAME, "controller": "robust"}
         reply = ipc.request(ctl_sock, start)
         faults_before_start: list = []
@@ -144,10 +120,6 @@ def _one_run(seconds: float, ctl_path: str, emu_path: str, transport: str, fifo_
         st = ipc.request(ctl_sock, {"cmd": "status"})
         with contextlib.suppress(Exception):
             ipc.request(ctl_sock, {"cmd": "stop"})
-    finally:
-        notify.close()
-        for p in reversed(procs):
-            p.terminate()
     loop = st.get("loop", {})
     missed = int(loop.get("missed_cycles") or 0)
     return {
@@ -198,66 +170,3 @@ def _profile_config(src: str, dst: str, priority: int | None, spin_us: float | N
         path = dst
     rt = runtime_sections(load_controller(path))  # a bad --spin-us is a config error, named here
     return path, {"rate_hz": float(rt.loop.rate_hz), "spin_us": float(rt.loop.spin_us)}
-
-
-def _set_fifo(pid: int, priority: int) -> None:
-    try:
-        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError as err:
-        _log(f"emulator left at normal scheduling: {err.strerror or err}")
-
-
-class _Proc:
-    """A child process whose stderr goes to a file (a pipe nobody reads would stall it)."""
-
-    def __init__(self, argv: list[str], env: dict, log_path: str, what: str):
-        self.what = what
-        self.log_path = log_path
-        with open(log_path, "w") as log:
-            self.popen = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                          stderr=log)
-
-    def check(self) -> None:
-        if self.popen.poll() is not None:
-            raise BenchUnavailable(f"realtime: {self.what} exited with {self.popen.returncode}: {self.tail()}")
-
-    def tail(self) -> str:
-        with contextlib.suppress(OSError):
-            lines = [ln for ln in Path(self.log_path).read_text(errors="replace").splitlines() if ln.strip()]
-            if lines:
-                return lines[-1]
-        return "(no output)"
-
-    def terminate(self) -> None:
-        p = self.popen
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout=15.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-
-
-def _wait_for(ok, timeout: float, proc: _Proc) -> None:
-    deadline = time.monotonic() + timeout
-    while not ok():
-        proc.check()
-        if time.monotonic() > deadline:
-            raise BenchUnavailable(f"realtime: {proc.what} did not come up within {timeout:g} s")
-        time.sleep(0.05)
-
-
-def _wait_ready(notify: socket.socket, timeout: float, proc: _Proc) -> None:
-    """Play systemd: wait for READY=1 on the notify socket."""
-    deadline = time.monotonic() + timeout
-    notify.settimeout(0.2)
-    while time.monotonic() < deadline:
-        proc.check()
-        try:
-            msg = notify.recv(4096).decode(errors="replace")
-        except TimeoutError:
-            continue
-        if "READY=1" in msg.split("\n"):
-            return
-    raise BenchUnavailable(f"realtime: no READY=1 from the daemon within {timeout:g} s")

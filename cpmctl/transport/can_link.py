@@ -11,6 +11,8 @@ is dropped and counted as ``rx_malformed``.
 from __future__ import annotations
 
 import errno
+import os
+import re
 import select
 import time
 
@@ -24,6 +26,9 @@ from .can_errors import classify_error_frame
 from .errors import LinkClosedError, LinkOpenError
 
 _SLCAN_LINES_PER_POLL = 64  # non-frame lines read in one poll before giving the loop back
+_SLCAN_READ = 4096  # bytes read at once from an slcan port (a cycle brings ~50)
+_SLCAN_EOL = re.compile(rb"[\r\a]")  # python-can ends an slcan line at CR (ok) or BEL (error)
+_SLCAN_FRAME_START = frozenset(b"tTrRdDbBx")  # the lines python-can's parser makes a Message of
 
 
 class CanLink(Link):
@@ -42,6 +47,16 @@ class CanLink(Link):
     the last of each cycle's drain, would cost the control loop up to 1 ms. The link opens it
     with ``timeout=0`` (unless given, or the channel is a pyserial URL) and waits for bytes with
     select(2) on the port itself.
+
+    Even so, python-can reads an slcan line one byte per call into pyserial (a select and a
+    read system call per byte: ~200 us per cycle for two encoder frames and an acknowledgement).
+    The link therefore reads what the port holds in one read(2), splits it into lines as
+    python-can does (CR or BEL ends a line) and hands each frame line to python-can's own parser
+    through the bus's line queue (``_queue``, which its ``_recv_internal`` consults before the
+    port); acknowledgements ('z', empty lines) are skipped, as python-can skips them. One
+    difference: a line that is not ASCII is line noise, counted as ``rx_malformed``, where
+    python-can's own reading raises a read error (``rx_error``, which would end the session).
+    A python-can without that queue keeps the byte-at-a-time path (``slcan_batched`` False).
     """
 
     def __init__(self, interface: str, channel: str, bitrate: int | None = None, *,
@@ -56,6 +71,8 @@ class CanLink(Link):
         self._bus_kwargs = bus_kwargs
         self._bus: can.BusABC | None = None
         self._wait_fd: int | None = None  # slcan with timeout 0: select(2) on it to wait
+        self._slcan_queue = None  # python-can's line queue, when lines are read in one go
+        self._slcan_rx = bytearray()  # bytes read but not yet a whole line
 
     def _open_impl(self) -> None:
         kwargs = dict(self._bus_kwargs)
@@ -66,6 +83,8 @@ class CanLink(Link):
         except Exception as err:  # backends raise CanError, OSError, ValueError, ImportError...
             raise LinkOpenError(self.name, f"{type(err).__name__}: {err}") from err
         self._wait_fd = None
+        self._slcan_queue = None
+        self._slcan_rx.clear()
         if self.interface == "slcan" and kwargs.get("timeout") == 0.0:
             try:
                 self._wait_fd = self._bus.fileno()
@@ -73,6 +92,14 @@ class CanLink(Link):
                 self._close_impl()
                 raise LinkOpenError(self.name, f"slcan channel {self.channel} has no file descriptor to "
                                                f"wait on ({err}); give the bus a timeout option") from err
+            queue = getattr(self._bus, "_queue", None)
+            if callable(getattr(queue, "put", None)) and callable(getattr(queue, "qsize", None)):
+                self._slcan_queue = queue
+
+    @property
+    def slcan_batched(self) -> bool:
+        """True when slcan lines are read in one read(2) and fed to python-can's parser."""
+        return self._slcan_queue is not None
 
     def _close_impl(self) -> None:
         bus, self._bus = self._bus, None
@@ -149,11 +176,38 @@ class CanLink(Link):
         """A message if one is complete, without waiting. python-can's slcan returns None for a
         line that is not a frame (the adapter's 'z' transmit acknowledgement) as it does for no
         data, so poll again while bytes are still waiting on the port."""
+        if self._slcan_queue is not None:
+            return self._poll_lines(fd)
         bus = self._bus
         for _ in range(_SLCAN_LINES_PER_POLL):
             msg = bus.recv(0.0)
             if msg is not None or not select.select([fd], [], [], 0.0)[0]:
                 return msg
+        return None
+
+    def _poll_lines(self, fd: int):
+        """The next frame line's message, parsed by python-can; reads the port only when no whole
+        line is buffered. Lines that are not frames are skipped (at most _SLCAN_LINES_PER_POLL)."""
+        buf = self._slcan_rx
+        for _ in range(_SLCAN_LINES_PER_POLL):
+            m = _SLCAN_EOL.search(buf)
+            if m is None:
+                try:  # pyserial opens the port O_NONBLOCK: one read(2), no select(2) first
+                    data = os.read(fd, _SLCAN_READ)
+                except BlockingIOError:
+                    return None
+                if not data:
+                    return None
+                buf += data
+                continue
+            end = m.end()
+            line = bytes(buf[:end])
+            del buf[:end]
+            if not line.isascii():  # line noise; python-can's own reading raises a read error for it
+                self._count("rx_malformed")
+            elif line[0] in _SLCAN_FRAME_START:
+                self._slcan_queue.put(line.decode("ascii"))
+                return self._bus.recv(0.0)
         return None
 
     def _accept(self, msg: can.Message) -> Frame | None:

@@ -1,0 +1,170 @@
+"""The README topology for the benchmarks: ``cpmctl emulator --clock realtime`` and ``cpmctl
+daemon`` as two separate processes on a pty (serial protocol, or an slcan adapter), the daemon
+started the way systemd starts it (READY=1 on a notify socket).
+
+:class:`Topology` is a context manager: on entry both processes run and the daemon is READY;
+on exit both get SIGTERM (the daemon's controlled stop), then SIGKILL if they hang.
+:func:`cpu_seconds` reads a process's CPU time from ``/proc/PID/stat`` (utime + stime).
+No control math here, and no timing logic beyond waiting for the processes to come up.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from cpmctl.bench.cycle import BenchUnavailable, _log
+
+_CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time [s] of process ``pid`` so far, or None if it is gone.
+
+    /proc/PID/stat fields 14 and 15 (utime, stime) in clock ticks; the command name (field 2)
+    may hold spaces and parentheses, so the fields are counted after its closing ')'."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = text[text.rindex(")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK  # fields[0] is field 3 (state)
+
+
+class Topology:
+    """Emulator + daemon processes under ``tmp`` (a fresh directory: pty, sockets, state, logs)."""
+
+    def __init__(self, tmp: str, controller_config: str, emulator_config: str, transport: str = "serial", *,
+                 emulator_fifo_priority: int | None = None, emulator_busy_poll: bool = False,
+                 ready_timeout: float = 180.0, what: str = "realtime"):
+        if transport not in ("serial", "slcan"):
+            raise ValueError(f"transport must be serial or slcan, got {transport!r}")
+        self.tmp = tmp
+        self.what = what
+        self.link = f"{tmp}/dev"
+        self.emu_sock = f"{tmp}/emu.sock"
+        self.ctl_sock = f"{tmp}/ctl.sock"
+        self._args = (controller_config, emulator_config, transport, emulator_fifo_priority, emulator_busy_poll)
+        self.ready_timeout = ready_timeout
+        self.procs: list[_Proc] = []
+        self.emulator: _Proc | None = None
+        self.daemon: _Proc | None = None
+
+    def __enter__(self) -> Topology:
+        try:
+            self._start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _start(self) -> None:
+        ctl_path, emu_path, transport, fifo, busy_poll = self._args
+        tmp = self.tmp
+        os.makedirs(tmp)
+        cli = [sys.executable, "-m", "cpmctl"]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env.pop("NOTIFY_SOCKET", None)
+        link_args = ["--transport", "serial", "--port", self.link]
+        if transport == "slcan":
+            link_args = ["--transport", "can", "--can-interface", "slcan", "--can-channel", self.link]
+        self.emulator = _Proc([*cli, "emulator", "--config", emu_path, "--transport", transport, "--link", self.link,
+                               "--socket", self.emu_sock, "--clock", "realtime",
+                               *(["--busy-poll"] if busy_poll else [])],
+                              env, f"{tmp}/emulator.log", "the emulator", self.what)
+        self.procs.append(self.emulator)
+        if fifo is not None:  # the emulator stands in for firmware: it must not be starved either
+            _set_fifo(self.emulator.popen.pid, fifo)
+        self.emulator.wait_for(lambda: os.path.exists(self.link) and os.path.exists(self.emu_sock), 60.0)
+        _log(f"emulator up on {transport}; starting the daemon")
+        notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        try:
+            notify.bind(f"{tmp}/notify")
+            self.daemon = _Proc([*cli, "daemon", "--config", ctl_path, *link_args, "--socket", self.ctl_sock,
+                                 "--state-dir", f"{tmp}/state"],
+                                dict(env, NOTIFY_SOCKET=f"{tmp}/notify"), f"{tmp}/daemon.log", "the daemon",
+                                self.what)
+            self.procs.append(self.daemon)
+            self.daemon.wait_ready(notify, self.ready_timeout)
+        finally:
+            notify.close()
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            p.terminate()
+        self.procs.clear()
+
+
+def _set_fifo(pid: int, priority: int) -> None:
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as err:
+        _log(f"emulator left at normal scheduling: {err.strerror or err}")
+
+
+class _Proc:
+    """A child process whose stderr goes to a file (a pipe nobody reads would stall it)."""
+
+    def __init__(self, argv: list[str], env: dict, log_path: str, what: str, bench: str = "realtime"):
+        self.what = what
+        self.bench = bench
+        self.log_path = log_path
+        with open(log_path, "w") as log:
+            self.popen = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                          stderr=log)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def check(self) -> None:
+        if self.popen.poll() is not None:
+            raise BenchUnavailable(f"{self.bench}: {self.what} exited with {self.popen.returncode}: {self.tail()}")
+
+    def tail(self) -> str:
+        with contextlib.suppress(OSError):
+            lines = [ln for ln in Path(self.log_path).read_text(errors="replace").splitlines() if ln.strip()]
+            if lines:
+                return lines[-1]
+        return "(no output)"
+
+    def terminate(self) -> None:
+        p = self.popen
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout=15.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    def wait_for(self, ok, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while not ok():
+            self.check()
+            if time.monotonic() > deadline:
+                raise BenchUnavailable(f"{self.bench}: {self.what} did not come up within {timeout:g} s")
+            time.sleep(0.05)
+
+    def wait_ready(self, notify: socket.socket, timeout: float) -> None:
+        """Play systemd: wait for READY=1 on the notify socket."""
+        deadline = time.monotonic() + timeout
+        notify.settimeout(0.2)
+        while time.monotonic() < deadline:
+            self.check()
+            try:
+                msg = notify.recv(4096).decode(errors="replace")
+            except TimeoutError:
+                continue
+            if "READY=1" in msg.split("\n"):
+                return
+        raise BenchUnavailable(f"{self.bench}: no READY=1 from {self.what} within {timeout:g} s")
