@@ -93,6 +93,12 @@ loop:
   # a 200 us spin gave period_error_us_p99 380-810 us and a busy-wait ~1 us. The loop thread then
   # takes one core; on a PREEMPT_RT machine, or to share a development machine, 200 is enough.
   spin_us: 950.0
+  # ... but only while a mode drives the motors (HOLD, JOG, PATH, TRAJECTORY, STOPPING, and a
+  # controlled-stop fault still holding). While nothing is commanded (DISABLED, FAULT at 0 V) the
+  # loop spins idle_spin_us: a late wake-up then costs nothing (0 V is being sent, the firmware
+  # watchdog is 50 ms), and a busy-wait would take a whole core of a small controller computer
+  # for nothing. MEASURED_IDLE_CPU
+  idle_spin_us: 0.0
   max_consecutive_misses: 20   # FAULT (LOOP_OVERRUN) after this many consecutive missed cycles
   realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
     sched_fifo: false

@@ -1,4 +1,4 @@
-"""`cpmctl bench [--json] [--quick] [--only law,cycle,realtime] [--seconds S] [--runs N]`: measured speeds.
+"""`cpmctl bench [--json] [--quick] [--only law,cycle,realtime,soak] [--seconds S] [--runs N]`: measured speeds.
 
 Prints ONE JSON object (``--json``) merging the law benchmark (:mod:`cpmctl.bench.law`: law_us_median,
 law_numpy_us_median, law_speedup, jit_compile_cold_s, jit_load_warm_s, ...), the whole-cycle
@@ -6,6 +6,9 @@ benchmark (:func:`cpmctl.bench.cycle.run_cycle`: cycle_us_median, cycle_us_p99) 
 real-time runs against an emulator process (:func:`cpmctl.bench.realtime.run_realtime`:
 period_error_us_p99, missed_cycles as medians over --runs runs, each run, the profile, and the
 host floor: what this machine lets an empty loop do), plus machine info. Progress goes to stderr.
+``--only soak`` (not in the default set: ~3 min a run) plays the operator session of
+:mod:`cpmctl.bench.soak` against the README topology with the shipped configs (soak_* keys;
+``--quick``: one run of its short timeline).
 
 ``--quick`` runs every part briefly (one 2 s real-time run) and skips the JIT cold-compile timing
 (its keys are null).
@@ -24,12 +27,14 @@ import time
 
 from cpmctl.errors import CommandError
 
-PARTS = ("law", "cycle", "realtime")
+PARTS = ("law", "cycle", "realtime", "soak")
+DEFAULT_PARTS = ("law", "cycle", "realtime")  # soak only when asked for: it takes minutes a run
 GOALS = {"cycle_us_median": 50.0, "period_error_us_p99": 100.0}
 PART_KEYS = {
     "law": ("law_us_median", "law_numpy_us_median", "law_speedup", "jit_compile_cold_s", "jit_load_warm_s"),
     "cycle": ("cycle_us_median", "cycle_us_p99"),
     "realtime": ("period_error_us_p99", "missed_cycles"),
+    "soak": ("soak_faults", "soak_transversal_max_mm", "soak_period_error_us_p99", "soak_exec_us_p99"),
 }
 
 
@@ -41,15 +46,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--only",
         metavar="PARTS",
-        default=",".join(PARTS),
-        help=f"comma-separated parts to run: {', '.join(PARTS)} (default: all)",
+        default=",".join(DEFAULT_PARTS),
+        help=f"comma-separated parts to run: {', '.join(PARTS)} (default: {','.join(DEFAULT_PARTS)})",
     )
     p.add_argument(
         "--seconds", type=float, default=None, metavar="S", help="length of the real-time run (default 10, --quick 2)"
     )
     p.add_argument("--config", metavar="FILE", default=None, help="controller.yaml (default: the repository's)")
     p.add_argument("--emulator-config", metavar="FILE", default=None, help="emulator.yaml (default: the repository's)")
-    p.add_argument("--transport", choices=("serial", "slcan"), default="serial", help="real-time run's link")
+    p.add_argument("--transport", choices=("serial", "slcan"), default="serial",
+                   help="link of the real-time runs and the soak")
     p.add_argument("--fifo", type=int, metavar="PRIO", default=None,
                    help="real-time run with the daemon's loop SCHED_FIFO at PRIO + mlockall (opt-in; needs permission)")
     p.add_argument("--runs", type=int, default=None, metavar="N",
@@ -140,6 +146,11 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
     if part == "cycle":
         n, warm = (1000, 200) if args.quick else (10000, 1000)
         return cyc.run_cycle(cycles=n, warmup=warm, controller_config=args.config, emulator_config=args.emulator_config)
+    if part == "soak":
+        from cpmctl.bench.soak import SHORT_TIMELINE, TIMELINE, run_soak
+
+        return run_soak(runs=args.runs, transport=args.transport, timeline=SHORT_TIMELINE if args.quick else TIMELINE,
+                        controller_config=args.config, emulator_config=args.emulator_config)
     from cpmctl.bench.realtime import run_realtime
 
     return run_realtime(seconds=seconds, runs=args.runs, controller_config=args.config,

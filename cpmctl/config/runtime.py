@@ -59,6 +59,10 @@ class LoopConfig:
         doc="sleep until this long before the deadline, then spin (busy-wait) to it; the default "
             "suits a PREEMPT_RT or shared machine, config/controller.yaml ships 950 (a busy-wait) for VMs",
     )
+    idle_spin_us: float = param(
+        unit="us", default=0.0, rule=between(0.0, 5000.0),
+        doc="the spin while no mode drives the motors (DISABLED, FAULT at 0 V); at most spin_us",
+    )
     max_consecutive_misses: int = param(
         default=20, rule=ge(1), doc="FAULT after this many consecutive missed cycles (overruns)"
     )
@@ -72,6 +76,8 @@ class LoopConfig:
     def _check(self, err: Err) -> None:
         if self.spin_us * 1e-6 >= self.period:
             err("spin_us", f"must be shorter than the period ({self.period * 1e6:g} us), got {self.spin_us:g}")
+        if self.idle_spin_us > self.spin_us:
+            err("idle_spin_us", f"must be at most spin_us ({self.spin_us:g} us), got {self.idle_spin_us:g}")
 
 
 @dataclass(frozen=True)

@@ -359,6 +359,13 @@ class Controller(ModeActions):
             if abs(u[i]) >= self.vlim:
                 self.saturated_axis[i] += 1
 
+    @property
+    def drives_motors(self) -> bool:
+        """True while voltages may be applied: an active mode, or a controlled-stop fault still
+        holding. The daemon's loop spins (keeps its deadlines tight) only then."""
+        mode = self.modes.mode
+        return mode in ACTIVE or (mode == Mode.FAULT and not self.fault_zeroed)
+
     # --- status ------------------------------------------------------------------------------------
     def status(self) -> dict:
         """The status object (the socket adds ``loop``). SI values plus the display fields in mm."""

@@ -114,6 +114,7 @@ class Daemon:
         log.info("firmware protocol %d.%d (build %d) on %s", v.protocol_major, v.protocol_minor, v.firmware_build,
                  describe_transport(rt.transport))
         self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us)
+        self._idle_spin_ns = int(rt.loop.idle_spin_us * 1e3)  # while nothing drives the motors
         self.ctl.timing = self.loop.timing
         self.server = ControlServer(self.ctl, rt.socket.path, self.loop.stats, extra=self._extra_status).start()  # 4
         log.info("control socket %s", rt.socket.path)
@@ -181,6 +182,7 @@ class Daemon:
             if self.stop_signal and self._phase == 0:
                 self._begin_stop(now)
             ctl.cycle(now)
+            tm.spin_ns = self.loop.spin_ns if ctl.drives_motors else self._idle_spin_ns  # next wait
             if self._phase == 1 and (ctl.modes.mode in (Mode.HOLD, Mode.DISABLED, Mode.FAULT)
                                      or now >= self._phase_until):
                 ctl.shutdown_output(f"{signal.Signals(self.stop_signal).name}: shutting down", now)

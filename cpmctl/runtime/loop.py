@@ -4,6 +4,12 @@ Deadlines are D_k = t_0 + k T (integer nanoseconds, so they never drift). Before
 loop sleeps until ``spin`` before the deadline (the kernel's timer slack makes a plain sleep
 late by tens of microseconds), then spins on the clock to the deadline itself.
 
+The spin budget is the body's to choose, cycle by cycle: ``timing.spin_ns`` (initially the
+loop's ``spin_us``) is read before each wait, so the body can set it for the next cycle (the
+daemon spins while a mode drives the motors and only sleeps while nothing is commanded). The
+loop knows nothing of modes: it books each cycle under ``stats.spinning`` when it was waited for
+with the full ``spin_us`` budget and under ``stats.sleeping`` otherwise, besides the totals.
+
 Overrun policy: a cycle that ends after the next deadline, or a wake-up later than a whole
 period, skips ahead to the next deadline still in the future; the deadlines skipped are counted
 as missed cycles. ``timing.consecutive_misses`` counts the missed cycles since the last cycle
@@ -24,9 +30,9 @@ class LoopTiming:
     """What the loop knows about the cycle being run (updated in place, never reallocated)."""
 
     __slots__ = ("cycle", "deadline_ns", "wake_ns", "period_error_ns", "last_exec_ns",
-                 "consecutive_misses", "missed")
+                 "consecutive_misses", "missed", "spin_ns")
 
-    def __init__(self) -> None:
+    def __init__(self, spin_ns: int = 0) -> None:
         self.cycle = 0  # cycles run so far (this one excluded)
         self.deadline_ns = 0  # the deadline this cycle serves
         self.wake_ns = 0  # when it woke up
@@ -34,6 +40,7 @@ class LoopTiming:
         self.last_exec_ns = 0  # execution time of the previous cycle
         self.consecutive_misses = 0
         self.missed = 0  # missed cycles in total
+        self.spin_ns = spin_ns  # spin budget of the NEXT wait [ns]; the body may change it
 
 
 class FixedRateLoop:
@@ -54,7 +61,7 @@ class FixedRateLoop:
         self.stats = stats if stats is not None else LoopStats(rate_hz)
         self.clock = clock
         self.sleep = sleep
-        self.timing = LoopTiming()
+        self.timing = LoopTiming(self.spin_ns)
         self._running = False
 
     @property
@@ -66,12 +73,14 @@ class FixedRateLoop:
         """Make :meth:`run` return after the current cycle (safe from a signal handler)."""
         self._running = False
 
-    def wait_until(self, deadline_ns: int) -> int:
-        """Sleep, then spin, until ``deadline_ns``; returns the wake-up time."""
+    def wait_until(self, deadline_ns: int, spin_ns: int | None = None) -> int:
+        """Sleep, then spin the last ``spin_ns`` (default: the loop's spin_us), until
+        ``deadline_ns``; returns the wake-up time."""
         clock = self.clock
+        spin = self.spin_ns if spin_ns is None else spin_ns
         remaining = deadline_ns - clock()
-        if remaining > self.spin_ns:
-            self.sleep((remaining - self.spin_ns) * 1e-9)
+        if remaining > spin:
+            self.sleep((remaining - spin) * 1e-9)
         now = clock()
         while now < deadline_ns:
             now = clock()
@@ -85,8 +94,10 @@ class FixedRateLoop:
         clock = self.clock
         deadline = (clock() if start_ns is None else start_ns) + T
         self._running = True
+        full_spin = self.spin_ns
         while self._running:
-            wake = self.wait_until(deadline)
+            spin = tm.spin_ns
+            wake = self.wait_until(deadline, spin)
             late = wake - deadline
             if late >= T:  # woke up after one or more later deadlines: serve the latest
                 skipped = late // T
@@ -98,7 +109,7 @@ class FixedRateLoop:
             keep = body(tm)
             end = clock()
             exec_ns = end - wake
-            stats.add_cycle(tm.period_error_ns, exec_ns)
+            stats.add_cycle(tm.period_error_ns, exec_ns, spin >= full_spin)
             tm.last_exec_ns = exec_ns
             tm.cycle += 1
             deadline += T

@@ -188,15 +188,22 @@ class LoopStats:
         self.rate_hz = float(rate_hz)
         self.period_error = LatencyStats("period_error")
         self.exec_time = LatencyStats("exec_time")
+        # the same figures per kind of wait: the full spin budget, or less (see runtime/loop.py)
+        self.spinning = (LatencyStats("period_error_spinning"), LatencyStats("exec_time_spinning"))
+        self.sleeping = (LatencyStats("period_error_sleeping"), LatencyStats("exec_time_sleeping"))
         self.cycles = 0
         self.missed_cycles = 0
         self.overruns = 0  # cycles whose execution ran past the next deadline
 
-    def add_cycle(self, period_error_ns: int, exec_ns: int) -> None:
-        """One executed cycle: wake-up minus deadline, and its execution time [ns]."""
+    def add_cycle(self, period_error_ns: int, exec_ns: int, spun: bool = True) -> None:
+        """One executed cycle: wake-up minus deadline, and its execution time [ns]; ``spun``:
+        it was waited for with the loop's full spin budget (else it mostly slept)."""
         self.cycles += 1
         self.period_error.add_ns(period_error_ns)
         self.exec_time.add_ns(exec_ns)
+        pe, ex = self.spinning if spun else self.sleeping
+        pe.add_ns(period_error_ns)
+        ex.add_ns(exec_ns)
 
     def add_missed(self, n: int) -> None:
         """``n`` periods skipped by the overrun policy (one overrun event)."""
@@ -205,8 +212,8 @@ class LoopStats:
             self.overruns += 1
 
     def reset(self) -> None:
-        self.period_error.reset()
-        self.exec_time.reset()
+        for acc in (self.period_error, self.exec_time, *self.spinning, *self.sleeping):
+            acc.reset()
         self.cycles = self.missed_cycles = self.overruns = 0
 
     def status(self) -> dict:
@@ -226,4 +233,14 @@ class LoopStats:
             "overruns": self.overruns,
             "period_error": pe,
             "exec": ex,
+            "spinning": _summary(*self.spinning),
+            "sleeping": _summary(*self.sleeping),
         }
+
+
+def _summary(pe: LatencyStats, ex: LatencyStats) -> dict:
+    """The headline figures of one kind of cycle (``spinning`` / ``sleeping`` in the status)."""
+    (pe50, pe99), (ex50, ex99) = pe.percentiles((0.5, 0.99)), ex.percentiles((0.5, 0.99))
+    return {"cycles": pe.count, "period_error_us_p50": _json_num(pe50), "period_error_us_p99": _json_num(pe99),
+            "period_error_us_max": _json_num(pe.max_us), "exec_us_p50": _json_num(ex50),
+            "exec_us_p99": _json_num(ex99), "exec_us_max": _json_num(ex.max_us)}

@@ -1,0 +1,65 @@
+"""The soak benchmark's operator session: every request of its timeline is a valid control-socket
+command for the shipped controller.yaml, the session's shape is the one issue 10 asks for, and
+(slow) a short session against the README topology with the shipped configs ends without a fault."""
+
+from __future__ import annotations
+
+import pytest
+from test_runtime_controller import make  # the controller tests' firmware double
+
+from cpmctl.bench.soak import SHORT_TIMELINE, TIMELINE, run_soak
+from cpmctl.bench.topology import cpu_seconds
+
+
+@pytest.fixture(scope="module")
+def control(repo):
+    from cpmctl.config.control import load_control
+
+    return load_control(str(repo / "config" / "controller.yaml"))
+
+
+@pytest.mark.parametrize("timeline", [TIMELINE, SHORT_TIMELINE], ids=["full", "short"])
+def test_every_request_of_the_timeline_parses_against_the_shipped_config(control, timeline):
+    ctl, _ = make(control)
+    for step in timeline:
+        if step.request is not None:
+            cmd = ctl.parser.parse(step.request)  # raises CommandError naming what is wrong
+            assert cmd.name == step.request["cmd"]
+
+
+def test_the_session_is_the_one_of_the_issue():
+    # idle 15 s; fig3 60 s; stop; fig4 40 s; stop; 2 s jog; estop; 15 s disabled; reset; fig3 25 s; stop
+    shape = [(s.request or {}).get("cmd") for s in TIMELINE]
+    assert shape == [None, "start", "stop", "start", "stop", "jog", "estop", "reset", "start", "stop"]
+    holds = {i: TIMELINE[i].hold_s for i in (0, 1, 3, 5, 6, 8)}
+    assert holds == {0: 15.0, 1: 60.0, 3: 40.0, 5: 2.0, 6: 15.0, 8: 25.0}
+    starts = [s for s in TIMELINE if s.judge_after_s is not None]
+    assert [s.request.get("path") for s in starts] == ["paper-fig3", "paper-fig4", "paper-fig3"]
+    assert all(s.judge_after_s == 15.0 for s in starts)
+    assert TIMELINE[1].request["speed"] == pytest.approx(0.1)  # 100 mm/s, in m/s on the socket
+
+
+def test_cpu_seconds_reads_this_process_like_the_kernel_counts_it():
+    import os
+    import time
+
+    t_end = time.process_time() + 0.05
+    while time.process_time() < t_end:  # burn a little CPU so the tick counters move
+        pass
+    mine = cpu_seconds(os.getpid())
+    assert mine is not None and mine <= time.process_time() + 0.02  # ticks are 10 ms coarse
+    assert mine >= time.process_time() - 0.05
+    assert cpu_seconds(2**22 + 12345) is None  # above pid_max: no such process
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="fails until the fault-policy (idle ENCODER_STALE), emulator-clock and approach "
+                          "branches of issue 10 are merged; the integrator removes this marker then", strict=False)
+def test_a_short_session_on_the_shipped_configs_ends_without_a_fault():
+    result = run_soak(runs=1, timeline=SHORT_TIMELINE)
+    run = result["soak_runs"][0]
+    assert run["defects"] == [], run["defects"]
+    assert run["fault_count"] == 0 and run["refused"] == []
+    approach = run["approaches"][0]
+    assert approach["samples"] > 0 and approach["mode_at_end"] == "PATH"  # it followed the path
+    assert [s["mode_at_end"] for s in run["steps"]][-1] == "HOLD"  # and stopped on it
