@@ -95,3 +95,24 @@ def test_the_controller_drives_the_motors_only_in_active_modes_and_a_holding_fau
     fw.silent = True  # the cable is cut: ENCODER_STALE, an immediate fault, 0 V at once
     run(ctl, fw, 10)
     assert ctl.modes.mode == Mode.FAULT and ctl.fault_zeroed and not ctl.drives_motors
+
+
+def test_the_cycle_cpu_time_is_measured_on_the_cpu_clock_apart_from_the_wall_time():
+    clock = FakeClock()
+    cpu = [0]
+
+    def cpu_clock():
+        return cpu[0]
+
+    loop = FixedRateLoop(1000.0, spin_us=950.0, clock=clock, sleep=clock.sleep, cpu_clock=cpu_clock)
+
+    def body(tm):
+        clock.t += 300_000  # 0.3 ms of wall time, of which the thread ran 40 us (preempted the rest)
+        cpu[0] += 40_000
+        return tm.cycle < 9
+
+    loop.run(body, start_ns=clock.t)
+    st = loop.stats.status()
+    assert 40.0 <= st["exec_cpu_us_p50"] <= 41.0 and 40.0 <= st["exec_cpu_us_p99"] <= 41.0
+    assert st["exec_us_p50"] >= 300.0  # the wall time includes the time the thread did not run
+    assert st["spinning"]["exec_cpu_us_p99"] == st["exec_cpu_us_p99"]

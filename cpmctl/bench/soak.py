@@ -74,6 +74,9 @@ SHORT_TIMELINE: tuple[Step, ...] = (
     Step("stop", {"cmd": "stop"}, STOP_S, driving=True),
 )
 
+_SUMMARY_KEYS = ("period_error_us_p50", "period_error_us_p99", "exec_us_p50", "exec_us_p99", "exec_cpu_us_p50",
+                 "exec_cpu_us_p99", "cycles")
+
 GOALS = {"faults": 0, "transversal_max_mm": 2.0, "period_error_us_p99": 100.0, "exec_us_p99": 250.0}
 
 
@@ -107,6 +110,8 @@ def run_soak(runs: int = 3, transport: str = "serial", timeline: tuple[Step, ...
         "soak_period_error_us_p99": med("period_error_us_p99", "loop_spinning"),
         "soak_exec_us_p50": med("exec_us_p50", "loop_spinning"),
         "soak_exec_us_p99": med("exec_us_p99", "loop_spinning"),
+        "soak_exec_cpu_us_p50": med("exec_cpu_us_p50", "loop_spinning"),
+        "soak_exec_cpu_us_p99": med("exec_cpu_us_p99", "loop_spinning"),
         "soak_missed_cycles": med("missed_cycles", "loop"),
         "soak_cpu": {key: med(key, "cpu") for key in results[0]["cpu"]},
         "soak_runs_with_defects": sum(1 for r in results if r["defects"]),
@@ -185,6 +190,7 @@ class _Session:
                 watch.wait()
         loop = self.status.get("loop") or {}
         spinning = loop.get("spinning") or {}
+        sleeping = loop.get("sleeping") or {}
         worst = [a["transversal_max_mm"] for a in approaches]
         defects = [f"fault {f['code']} in step {f['step']!r}: {f['reason']}" for f in self.faults]
         defects += [f"{r['step']!r} refused: {r['error']}" for r in self.refused]
@@ -198,9 +204,10 @@ class _Session:
             "approaches": approaches,
             "transversal_max_mm": None if None in worst or not worst else max(worst),
             "loop": {k: loop.get(k) for k in ("period_error_us_p50", "period_error_us_p99", "exec_us_p50",
-                                               "exec_us_p99", "exec_us_max", "missed_cycles", "cycles")},
-            "loop_spinning": {k: spinning.get(k) for k in ("period_error_us_p50", "period_error_us_p99",
-                                                         "exec_us_p50", "exec_us_p99", "cycles")},
+                                               "exec_us_p99", "exec_us_max", "exec_cpu_us_p50", "exec_cpu_us_p99",
+                                               "missed_cycles", "cycles")},
+            "loop_spinning": {k: spinning.get(k) for k in _SUMMARY_KEYS},
+            "loop_sleeping": {k: sleeping.get(k) for k in _SUMMARY_KEYS},
             "cpu": {f"{k}_pct": (round(100.0 * c / w, 1) if w > 0 else None) for k, (c, w) in cpu_by.items()},
             "steps": steps,
             "status_polls": self.polls,

@@ -15,7 +15,12 @@ period, skips ahead to the next deadline still in the future; the deadlines skip
 as missed cycles. ``timing.consecutive_misses`` counts the missed cycles since the last cycle
 that finished on time; the controller FAULTs when it reaches ``loop.max_consecutive_misses``.
 
-Time is injectable (``clock``, ``sleep``) so the deadline arithmetic is tested without a real clock.
+Each cycle's execution is measured twice: on ``clock`` (wall time, which includes any time the
+thread was descheduled) and on ``cpu_clock`` (the thread's own CPU time, what the cycle costs
+whatever else the machine runs).
+
+Time is injectable (``clock``, ``sleep``, ``cpu_clock``) so the deadline arithmetic is tested
+without a real clock.
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ class FixedRateLoop:
         stats: LoopStats | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
         sleep: Callable[[float], None] = time.sleep,
+        cpu_clock: Callable[[], int] = time.thread_time_ns,
     ):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -61,6 +67,7 @@ class FixedRateLoop:
         self.stats = stats if stats is not None else LoopStats(rate_hz)
         self.clock = clock
         self.sleep = sleep
+        self.cpu_clock = cpu_clock
         self.timing = LoopTiming(self.spin_ns)
         self._running = False
 
@@ -92,6 +99,7 @@ class FixedRateLoop:
         tm = self.timing
         stats = self.stats
         clock = self.clock
+        cpu_clock = self.cpu_clock
         deadline = (clock() if start_ns is None else start_ns) + T
         self._running = True
         full_spin = self.spin_ns
@@ -106,10 +114,12 @@ class FixedRateLoop:
             tm.deadline_ns = deadline
             tm.wake_ns = wake
             tm.period_error_ns = wake - deadline
+            cpu0 = cpu_clock()
             keep = body(tm)
+            cpu_ns = cpu_clock() - cpu0
             end = clock()
             exec_ns = end - wake
-            stats.add_cycle(tm.period_error_ns, exec_ns, spin >= full_spin)
+            stats.add_cycle(tm.period_error_ns, exec_ns, spin >= full_spin, cpu_ns)
             tm.last_exec_ns = exec_ns
             tm.cycle += 1
             deadline += T

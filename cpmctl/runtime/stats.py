@@ -189,21 +189,28 @@ class LoopStats:
         self.period_error = LatencyStats("period_error")
         self.exec_time = LatencyStats("exec_time")
         # the same figures per kind of wait: the full spin budget, or less (see runtime/loop.py)
-        self.spinning = (LatencyStats("period_error_spinning"), LatencyStats("exec_time_spinning"))
-        self.sleeping = (LatencyStats("period_error_sleeping"), LatencyStats("exec_time_sleeping"))
+        self.exec_cpu = LatencyStats("exec_cpu")  # the thread's CPU time of the cycle
+        self.spinning = (LatencyStats("period_error_spinning"), LatencyStats("exec_time_spinning"),
+                         LatencyStats("exec_cpu_spinning"))
+        self.sleeping = (LatencyStats("period_error_sleeping"), LatencyStats("exec_time_sleeping"),
+                         LatencyStats("exec_cpu_sleeping"))
         self.cycles = 0
         self.missed_cycles = 0
         self.overruns = 0  # cycles whose execution ran past the next deadline
 
-    def add_cycle(self, period_error_ns: int, exec_ns: int, spun: bool = True) -> None:
+    def add_cycle(self, period_error_ns: int, exec_ns: int, spun: bool = True, cpu_ns: int | None = None) -> None:
         """One executed cycle: wake-up minus deadline, and its execution time [ns]; ``spun``:
-        it was waited for with the loop's full spin budget (else it mostly slept)."""
+        it was waited for with the loop's full spin budget (else it mostly slept); ``cpu_ns``:
+        the CPU time the thread spent on it, if measured."""
         self.cycles += 1
         self.period_error.add_ns(period_error_ns)
         self.exec_time.add_ns(exec_ns)
-        pe, ex = self.spinning if spun else self.sleeping
+        pe, ex, cpu = self.spinning if spun else self.sleeping
         pe.add_ns(period_error_ns)
         ex.add_ns(exec_ns)
+        if cpu_ns is not None:
+            self.exec_cpu.add_ns(cpu_ns)
+            cpu.add_ns(cpu_ns)
 
     def add_missed(self, n: int) -> None:
         """``n`` periods skipped by the overrun policy (one overrun event)."""
@@ -212,7 +219,7 @@ class LoopStats:
             self.overruns += 1
 
     def reset(self) -> None:
-        for acc in (self.period_error, self.exec_time, *self.spinning, *self.sleeping):
+        for acc in (self.period_error, self.exec_time, self.exec_cpu, *self.spinning, *self.sleeping):
             acc.reset()
         self.cycles = self.missed_cycles = self.overruns = 0
 
@@ -220,6 +227,7 @@ class LoopStats:
         """The ``loop`` object of the daemon's status (interface contract keys first)."""
         pe = self.period_error.snapshot()
         ex = self.exec_time.snapshot()
+        cpu50, cpu99 = self.exec_cpu.percentiles((0.5, 0.99))
         return {
             "rate_hz": self.rate_hz,
             "period_error_us_p99": pe["p99_us"],
@@ -229,6 +237,8 @@ class LoopStats:
             "period_error_us_max": pe["max_us"],
             "exec_us_p50": ex["p50_us"],
             "exec_us_max": ex["max_us"],
+            "exec_cpu_us_p50": _json_num(cpu50),
+            "exec_cpu_us_p99": _json_num(cpu99),
             "cycles": self.cycles,
             "overruns": self.overruns,
             "period_error": pe,
@@ -238,9 +248,11 @@ class LoopStats:
         }
 
 
-def _summary(pe: LatencyStats, ex: LatencyStats) -> dict:
+def _summary(pe: LatencyStats, ex: LatencyStats, cpu: LatencyStats) -> dict:
     """The headline figures of one kind of cycle (``spinning`` / ``sleeping`` in the status)."""
     (pe50, pe99), (ex50, ex99) = pe.percentiles((0.5, 0.99)), ex.percentiles((0.5, 0.99))
+    cpu50, cpu99 = cpu.percentiles((0.5, 0.99))
     return {"cycles": pe.count, "period_error_us_p50": _json_num(pe50), "period_error_us_p99": _json_num(pe99),
             "period_error_us_max": _json_num(pe.max_us), "exec_us_p50": _json_num(ex50),
-            "exec_us_p99": _json_num(ex99), "exec_us_max": _json_num(ex.max_us)}
+            "exec_us_p99": _json_num(ex99), "exec_us_max": _json_num(ex.max_us),
+            "exec_cpu_us_p50": _json_num(cpu50), "exec_cpu_us_p99": _json_num(cpu99)}
