@@ -95,9 +95,14 @@ loop:
   spin_us: 950.0
   # ... but only while a mode drives the motors (HOLD, JOG, PATH, TRAJECTORY, STOPPING, and a
   # controlled-stop fault still holding). While nothing is commanded (DISABLED, FAULT at 0 V) the
-  # loop spins idle_spin_us: a late wake-up then costs nothing (0 V is being sent, the firmware
-  # watchdog is 50 ms), and a busy-wait would take a whole core of a small controller computer
-  # for nothing. MEASURED_IDLE_CPU
+  # loop spins idle_spin_us: a late wake-up then costs nothing (0 V is being sent and the
+  # firmware's 50 ms watchdog is 50 periods away), while a 950 us busy-wait takes >= 95 % of a
+  # core of a small controller computer for nothing. Measured with `cpmctl bench --only soak`'s
+  # harness over serial, 2 runs each, on the 2-core VM while 7 other jobs loaded it (load ~7, so
+  # a spinning loop got only a share of a core): daemon CPU while DISABLED/FAULT 10-11 % with
+  # idle_spin_us 0 against 20-27 % with 950 (the spin wanted all of it); the sleeping cycles'
+  # period error p50 120-190 us (spinning: 1-15 us), harmless at 0 V. `status` books the two
+  # kinds of cycles apart (loop.spinning, loop.sleeping); the soak judges the spinning ones.
   idle_spin_us: 0.0
   max_consecutive_misses: 20   # FAULT (LOOP_OVERRUN) after this many consecutive missed cycles
   realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
