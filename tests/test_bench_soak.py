@@ -63,3 +63,44 @@ def test_a_short_session_on_the_shipped_configs_ends_without_a_fault():
     approach = run["approaches"][0]
     assert approach["samples"] > 0 and approach["mode_at_end"] == "PATH"  # it followed the path
     assert [s["mode_at_end"] for s in run["steps"]][-1] == "HOLD"  # and stopped on it
+
+
+def test_the_medians_and_goals_are_taken_over_the_runs(monkeypatch):
+    import cpmctl.bench.soak as soak
+
+    def run_result(faults, worst, pe99, ex99):
+        return {"fault_count": faults, "estops": 1, "transversal_max_mm": worst,
+                "loop": {"period_error_us_p99": 900.0, "missed_cycles": 3, "cycles": 1000},
+                "loop_spinning": {"period_error_us_p99": pe99, "exec_us_p50": 50.0, "exec_us_p99": ex99,
+                                  "exec_cpu_us_p50": 30.0, "exec_cpu_us_p99": 60.0, "cycles": 800},
+                "cpu": {"daemon_idle_pct": 5.0}, "defects": ["a fault"] if faults else []}
+
+    runs = iter([run_result(0, 0.4, 20.0, 300.0), run_result(2, 3.0, 40.0, 100.0), run_result(0, 1.0, 30.0, 200.0)])
+
+    class NoProcesses:
+        def __init__(self, *a, **k):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return None
+
+    class Played:
+        def __init__(self, *a):
+            pass
+
+        def play(self):
+            return next(runs)
+
+    monkeypatch.setattr(soak, "Topology", NoProcesses)
+    monkeypatch.setattr(soak, "_Session", Played)
+    out = soak.run_soak(runs=3)
+    assert out["soak_faults"] == 0.0 and out["soak_transversal_max_mm"] == 1.0  # medians, not worst or mean
+    assert out["soak_period_error_us_p99"] == 30.0 and out["soak_exec_us_p99"] == 200.0  # the spinning cycles
+    assert out["soak_loop_all_cycles"]["period_error_us_p99"] == 900.0
+    assert out["soak_runs_with_defects"] == 1 and len(out["soak_runs"]) == 3
+    goals = out["soak_goals"]
+    assert goals["faults"]["met"] and goals["transversal_max_mm"]["met"] and goals["period_error_us_p99"]["met"]
+    assert goals["exec_us_p99"] == {"goal": 250.0, "median": 200.0, "met": True}
