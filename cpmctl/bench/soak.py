@@ -148,9 +148,9 @@ class _Session:
         from cpmctl import ipc
 
         topo = self.topo
-        watch = subprocess.Popen([sys.executable, "-m", "cpmctl", "--socket", topo.ctl_sock, "status", "--watch"],
-                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                 stderr=open(f"{topo.tmp}/watch.log", "w"))  # noqa: SIM115 - closed with the child
+        with open(f"{topo.tmp}/watch.log", "w") as watch_log:  # the child keeps its own copy
+            watch = subprocess.Popen([sys.executable, "-m", "cpmctl", "--socket", topo.ctl_sock, "status", "--watch"],
+                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=watch_log)
         steps, approaches = [], []
         pids = {"daemon": topo.daemon.pid, "emulator": topo.emulator.pid}
         cpu_by = {f"{who}_{kind}": [0.0, 0.0] for who in pids for kind in ("idle", "driving")}  # [cpu s, wall s]
