@@ -93,6 +93,17 @@ loop:
   # a 200 us spin gave period_error_us_p99 380-810 us and a busy-wait ~1 us. The loop thread then
   # takes one core; on a PREEMPT_RT machine, or to share a development machine, 200 is enough.
   spin_us: 950.0
+  # ... but only while a mode drives the motors (HOLD, JOG, PATH, TRAJECTORY, STOPPING, and a
+  # controlled-stop fault still holding). While nothing is commanded (DISABLED, FAULT at 0 V) the
+  # loop spins idle_spin_us: a late wake-up then costs nothing (0 V is being sent and the
+  # firmware's 50 ms watchdog is 50 periods away), while a 950 us busy-wait takes >= 95 % of a
+  # core of a small controller computer for nothing. Measured with `cpmctl bench --only soak`'s
+  # harness over serial, 2 runs each, on the 2-core VM while 7 other jobs loaded it (load ~7, so
+  # a spinning loop got only a share of a core): daemon CPU while DISABLED/FAULT 10-11 % with
+  # idle_spin_us 0 against 20-27 % with 950 (the spin wanted all of it); the sleeping cycles'
+  # period error p50 120-190 us (spinning: 1-15 us), harmless at 0 V. `status` books the two
+  # kinds of cycles apart (loop.spinning, loop.sleeping); the soak judges the spinning ones.
+  idle_spin_us: 0.0
   # LOOP_OVERRUN protects against a loop that can no longer keep its rate (a cycle that takes
   # longer than the period, again and again): the sampled-data laws and the 50 Hz velocity filter
   # are tuned for 1 kHz. It counts consecutive CYCLES that missed a deadline, each once however

@@ -129,6 +129,7 @@ class Daemon:
         log.info("firmware protocol %d.%d (build %d) on %s", v.protocol_major, v.protocol_minor, v.firmware_build,
                  describe_transport(rt.transport))
         self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us)
+        self._idle_spin_ns = int(rt.loop.idle_spin_us * 1e3)  # while nothing drives the motors
         self.ctl.timing = self.loop.timing
         self.server = ControlServer.from_config(self.ctl, rt.socket, self.loop.stats,  # 4
                                                 extra=self._extra_status, gate=self.cycle_gate).start()
@@ -216,6 +217,7 @@ class Daemon:
                 self._begin_stop(now, signal.Signals(self.stop_signal).name if self.stop_signal
                                  else "control socket dead")
             ctl.cycle(now)
+            tm.spin_ns = self.loop.spin_ns if ctl.drives_motors else self._idle_spin_ns  # next wait
             if self._phase == 1 and (ctl.modes.mode in (Mode.HOLD, Mode.DISABLED, Mode.FAULT)
                                      or now >= self._phase_until):
                 ctl.shutdown_output(f"{self.stop_why}: shutting down", now)

@@ -4,6 +4,12 @@ Deadlines are D_k = t_0 + k T (integer nanoseconds, so they never drift). Before
 loop sleeps until ``spin`` before the deadline (the kernel's timer slack makes a plain sleep
 late by tens of microseconds), then spins on the clock to the deadline itself.
 
+The spin budget is the body's to choose, cycle by cycle: ``timing.spin_ns`` (initially the
+loop's ``spin_us``) is read before each wait, so the body can set it for the next cycle (the
+daemon spins while a mode drives the motors and only sleeps while nothing is commanded). The
+loop knows nothing of modes: it books each cycle under ``stats.spinning`` when it was waited for
+with the full ``spin_us`` budget and under ``stats.sleeping`` otherwise, besides the totals.
+
 Overrun policy: a cycle that ends after the next deadline, or a wake-up later than a whole
 period, skips ahead to the next deadline still in the future; the deadlines skipped are counted
 as missed cycles. ``timing.consecutive_misses`` counts the missed periods since the last cycle
@@ -11,7 +17,12 @@ that finished on time; ``timing.late_cycles`` counts the consecutive cycles that
 deadline, each ONCE however many periods it skipped (one long host stall is one late cycle, not
 N overruns); the controller FAULTs when ``late_cycles`` reaches ``loop.max_consecutive_misses``.
 
-Time is injectable (``clock``, ``sleep``) so the deadline arithmetic is tested without a real clock.
+Each cycle's execution is measured twice: on ``clock`` (wall time, which includes any time the
+thread was descheduled) and on ``cpu_clock`` (the thread's own CPU time, what the cycle costs
+whatever else the machine runs).
+
+Time is injectable (``clock``, ``sleep``, ``cpu_clock``) so the deadline arithmetic is tested
+without a real clock.
 """
 
 from __future__ import annotations
@@ -26,9 +37,9 @@ class LoopTiming:
     """What the loop knows about the cycle being run (updated in place, never reallocated)."""
 
     __slots__ = ("cycle", "deadline_ns", "wake_ns", "period_error_ns", "last_exec_ns",
-                 "consecutive_misses", "late_cycles", "missed")
+                 "consecutive_misses", "late_cycles", "missed", "spin_ns")
 
-    def __init__(self) -> None:
+    def __init__(self, spin_ns: int = 0) -> None:
         self.cycle = 0  # cycles run so far (this one excluded)
         self.deadline_ns = 0  # the deadline this cycle serves
         self.wake_ns = 0  # when it woke up
@@ -37,6 +48,7 @@ class LoopTiming:
         self.consecutive_misses = 0
         self.late_cycles = 0  # consecutive cycles that missed a deadline (each once)
         self.missed = 0  # missed cycles in total
+        self.spin_ns = spin_ns  # spin budget of the NEXT wait [ns]; the body may change it
 
 
 class FixedRateLoop:
@@ -49,6 +61,7 @@ class FixedRateLoop:
         stats: LoopStats | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
         sleep: Callable[[float], None] = time.sleep,
+        cpu_clock: Callable[[], int] = time.thread_time_ns,
     ):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -57,7 +70,8 @@ class FixedRateLoop:
         self.stats = stats if stats is not None else LoopStats(rate_hz)
         self.clock = clock
         self.sleep = sleep
-        self.timing = LoopTiming()
+        self.cpu_clock = cpu_clock
+        self.timing = LoopTiming(self.spin_ns)
         self._running = False
 
     @property
@@ -69,12 +83,14 @@ class FixedRateLoop:
         """Make :meth:`run` return after the current cycle (safe from a signal handler)."""
         self._running = False
 
-    def wait_until(self, deadline_ns: int) -> int:
-        """Sleep, then spin, until ``deadline_ns``; returns the wake-up time."""
+    def wait_until(self, deadline_ns: int, spin_ns: int | None = None) -> int:
+        """Sleep, then spin the last ``spin_ns`` (default: the loop's spin_us), until
+        ``deadline_ns``; returns the wake-up time."""
         clock = self.clock
+        spin = self.spin_ns if spin_ns is None else spin_ns
         remaining = deadline_ns - clock()
-        if remaining > self.spin_ns:
-            self.sleep((remaining - self.spin_ns) * 1e-9)
+        if remaining > spin:
+            self.sleep((remaining - spin) * 1e-9)
         now = clock()
         while now < deadline_ns:
             now = clock()
@@ -86,10 +102,13 @@ class FixedRateLoop:
         tm = self.timing
         stats = self.stats
         clock = self.clock
+        cpu_clock = self.cpu_clock
         deadline = (clock() if start_ns is None else start_ns) + T
         self._running = True
+        full_spin = self.spin_ns
         while self._running:
-            wake = self.wait_until(deadline)
+            spin = tm.spin_ns
+            wake = self.wait_until(deadline, spin)
             late = wake - deadline
             was_late = late >= T
             if was_late:  # woke up after one or more later deadlines: serve the latest
@@ -99,10 +118,12 @@ class FixedRateLoop:
             tm.deadline_ns = deadline
             tm.wake_ns = wake
             tm.period_error_ns = wake - deadline
+            cpu0 = cpu_clock()
             keep = body(tm)
+            cpu_ns = cpu_clock() - cpu0
             end = clock()
             exec_ns = end - wake
-            stats.add_cycle(tm.period_error_ns, exec_ns)
+            stats.add_cycle(tm.period_error_ns, exec_ns, spin >= full_spin, cpu_ns)
             tm.last_exec_ns = exec_ns
             tm.cycle += 1
             deadline += T
