@@ -27,6 +27,7 @@ Err = Callable[[str, str], None]
 
 # The faults the emulator can inject (cpmctl.emulator.faults documents what each one does).
 FAULT_KINDS = ("drop", "delay", "corrupt", "freeze_encoder", "jump_encoder", "silent", "bus_off")
+PLANT_ENGINES = ("native", "pinocchio")  # plant.engine
 MIN_SUBSTEP_RATE = 5000.0  # Hz: the plant integrator's slowest allowed substep rate
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
 
@@ -61,6 +62,12 @@ class PlantSection:
     substeps: int = param(unit="1", rule=ge(1), default=5, doc="RK4 steps per control period")
     end_stop_stiffness: float = param(unit="N/m", rule=gt(0), default=5.0e7, doc="stroke end stop spring")
     end_stop_damping: float = param(unit="N s/m", rule=ge(0), default=2.0e4, doc="stroke end stop damper")
+    engine: str = param(
+        default="native",
+        choices=PLANT_ENGINES,
+        doc="native: the plant kernels of cpmctl/emulator; pinocchio: the independent engine "
+        "(cpmctl/emulator/engine_pinocchio.py, needs the 'pin' package), the only one with a structure: section",
+    )
 
 
 @dataclass(frozen=True)
@@ -131,6 +138,55 @@ class FaultSpec:
             err("", "give exactly one of at_cycle (>= 0) and at_time (>= 0)")
 
 
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class StructureSection:
+    """What the model (15) leaves out (pinocchio engine only; docs/plant-engines.md). Zero = absent.
+
+    Joint lists [waist, shoulder, elbow, wrist], actuator lists [shoulder, elbow, wrist]."""
+
+    motor_resistance: tuple[float, ...] = param(
+        unit="ohm", shape=(4,), rule=each(gt(0)), default=(2.0,) * 4,
+        doc="armature R; with K [N m/V] it fixes K_t = K R and the back-EMF share K_t^2/R of B",
+    )
+    motor_inductance: tuple[float, ...] = param(
+        unit="H", shape=(4,), rule=each(between(0.0, 0.1)), default=(0.0,) * 4,
+        doc="armature L; 0: the current follows the voltage at once (model (13))",
+    )
+    waist_backlash: float = param(
+        unit="rad", rule=between(0.0, 0.05), default=0.0, doc="worm gear play, total, at the joint"
+    )
+    worm_stiffness: float = param(
+        unit="N m/rad", rule=ge(0), default=0.0, doc="worm mesh stiffness at the joint; 0: rigid (needs backlash 0)"
+    )
+    worm_damping: float = param(unit="N m s/rad", rule=ge(0), default=0.0, doc="worm mesh damping in contact")
+    nut_play: tuple[float, ...] = param(
+        unit="m", shape=(3,), rule=each(between(0.0, 1.0e-3)), default=_ZERO3, doc="lead-screw nut axial play, total"
+    )
+    screw_stiffness: tuple[float, ...] = param(
+        unit="N/m", shape=(3,), rule=each(ge(0)), default=_ZERO3,
+        doc="axial stiffness of screw, nut and rod in series; 0: rigid (needs nut_play 0)",
+    )
+    screw_damping: tuple[float, ...] = param(
+        unit="N s/m", shape=(3,), rule=each(ge(0)), default=_ZERO3, doc="in contact"
+    )
+    pwm_step: float = param(unit="V", rule=between(0.0, 1.0), default=0.0, doc="amplifier output resolution; 0: exact")
+    pwm_dead_band: float = param(unit="V", rule=between(0.0, 2.0), default=0.0, doc="|u| below this gives 0 V")
+
+    def _check(self, err: Err) -> None:
+        if self.waist_backlash > 0 and self.worm_stiffness == 0:
+            err("waist_backlash", "a backlash needs worm_stiffness > 0 (the mesh contact), got 0")
+        for i, (play, k) in enumerate(zip(self.nut_play, self.screw_stiffness, strict=True)):
+            if play > 0 and k == 0:
+                err(f"nut_play[{i}]", "an axial play needs screw_stiffness > 0 (the nut contact), got 0")
+
+    @property
+    def present(self) -> bool:
+        return self != StructureSection()
+
+
 @dataclass(frozen=True)
 class EmulatorConfig:
     """The whole scenario file. ``robot`` is the loaded nominal model (not a YAML key)."""
@@ -138,6 +194,7 @@ class EmulatorConfig:
     plant: PlantSection
     friction: FrictionSection = param(default=FrictionSection())
     sensors: SensorSection = param(default=SensorSection())
+    structure: StructureSection = param(default=StructureSection())
     firmware: FirmwareSection = param(default=FirmwareSection())
     latency_periods: int = param(rule=between(0, 100), default=0, doc="transport latency of a voltage command")
     # named scripted faults; absent -> an empty mapping (load_emulator normalises the default)
@@ -148,6 +205,8 @@ class EmulatorConfig:
     robot: RobotParams | None = dataclasses.field(default=None, metadata={"internal": True})
 
     def _check(self, err: Err) -> None:
+        if self.structure.present and self.plant.engine != "pinocchio":
+            err("structure", f"the structural terms need plant.engine: pinocchio, got {self.plant.engine!r}")
         rate = self.plant.substeps / self.firmware.control_period
         if rate < MIN_SUBSTEP_RATE:
             err(
@@ -198,6 +257,10 @@ def finish_emulator(cfg: EmulatorConfig, source: str) -> EmulatorConfig:
     from cpmctl.emulator.stability import check_friction_stability  # needs the model kernels
 
     check_friction_stability(cfg)
+    if cfg.plant.engine == "pinocchio":
+        from cpmctl.emulator.structural import check_engine  # pinocchio present, structure physical
+
+        check_engine(cfg)
     return cfg
 
 

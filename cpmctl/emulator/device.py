@@ -25,7 +25,7 @@ from cpmctl.config.emulator import EmulatorConfig, FaultSpec
 from cpmctl.emulator.choices import CLOCKS, LOCKSTEP, REALTIME  # noqa: F401 - re-exported
 from cpmctl.emulator.faults import BUS_OFF, SEND, FaultInjector, Outgoing
 from cpmctl.emulator.firmware import FirmwareTiming, FirmwareTwin
-from cpmctl.emulator.plant import TruePlant
+from cpmctl.emulator.plant import make_plant
 from cpmctl.emulator.sensors import EncoderModel
 from firmware_protocol import DeviceState, Fault, Frame, MsgId, encode
 
@@ -41,7 +41,7 @@ class EmulatedDevice:
             raise ValueError(f"clock must be one of {CLOCKS}, got {clock!r}")
         self.cfg = cfg
         self.clock = clock
-        self.plant = TruePlant(cfg)
+        self.plant = make_plant(cfg)
         fw = cfg.firmware
         self.firmware = FirmwareTwin(FirmwareTiming(fw.watchdog_timeout, fw.status_period, fw.firmware_build,
                                                     plant_clock_watchdog=clock == LOCKSTEP))

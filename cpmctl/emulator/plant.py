@@ -142,3 +142,12 @@ class TruePlant:
     @property
     def true_params(self) -> RobotParams:
         return self.params
+
+
+def make_plant(cfg: EmulatorConfig):
+    """The scenario's plant engine: :class:`TruePlant` (native) or the independent pinocchio engine."""
+    if cfg.plant.engine == "pinocchio":
+        from cpmctl.emulator.engine_pinocchio import PinocchioPlant
+
+        return PinocchioPlant(cfg)
+    return TruePlant(cfg)
