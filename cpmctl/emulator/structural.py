@@ -83,7 +83,7 @@ def pack_structure(cfg: EmulatorConfig, params: RobotParams, stop_k: float, stop
         base = NS * i
         R = st.motor_resistance[i]
         b_mech = b - k * k * R
-        if st.motor_inductance[i] > 0 and b_mech < -1e-12 * b:  # the split matters only with L > 0
+        if st.motor_inductance[i] > 0 and b_mech < -1e-3 * b:  # cpm.yaml rounds B  # the split matters only with L > 0
             raise ConfigError(
                 cfg.source,
                 f"structure.motor_resistance[{i}]",
