@@ -41,10 +41,11 @@ structure:
   worm_stiffness: 1.0e+4                       # N m/rad at the joint
   worm_damping: 10.0                           # N m s/rad in contact (damping ratio ~0.1)
   nut_play: [3.0e-5, 3.0e-5, 3.0e-5]           # m, total
-  screw_stiffness: [2.0e+7, 2.0e+7, 2.0e+7]    # N/m, screw + nut + rod in series
-  screw_damping: [5.0e+3, 5.0e+3, 5.0e+3]      # N s/m in contact (damping ratio ~0.1)
+  screw_stiffness: [2.0e+7, 2.0e+7, 1.0e+7]    # N/m, screw + nut + rod in series (the wrist's is smaller)
+  screw_damping: [5.0e+3, 5.0e+3, 1.0e+3]      # N s/m in contact (damping ratio 0.1-0.2)
   pwm_step: 0.0117                             # V: 12 bits over +-24 V
   pwm_dead_band: 0.2                           # V
+  waist_encoder: motor                         # the motor-shaft encoder, before the worm
 
 sensors:
   quantise: true               # steps: cpm.yaml encoders (2 um, 4096 counts per motor rev)

@@ -98,3 +98,22 @@ def test_amplifier_clips_rounds_to_the_pwm_step_and_has_a_dead_band(structural):
     assert out[2] == pytest.approx(round(lim / step) * step)
     assert out[3] == 0.0
     assert mask == 0b1100
+
+
+def test_arm_side_waist_encoder_reads_the_arm_not_the_motor(structural):
+    cfg = with_structure(structural, waist_encoder="arm")
+    p = PinocchioPlant(cfg)
+    for _ in range(100):
+        p.step(np.array([3.0, 0.0, 0.0, 0.0]))
+    assert abs(p.x[8] - p.x[0]) >= 0.5 * cfg.structure.waist_backlash  # the motor is ahead by the play
+    assert p.encoder_view[0] == pytest.approx(p.S[T.RATIO] * p.x[0])
+
+
+def test_a_transmission_too_stiff_for_the_step_is_a_config_error(structural):
+    from cpmctl.errors import ConfigError
+
+    too_stiff = with_structure(structural, screw_stiffness=(2.0e7, 2.0e7, 2.0e8))
+    with pytest.raises(ConfigError, match=r"structure.screw_stiffness\[2\].*plant.substeps"):
+        T.check_transmission_stability(too_stiff)
+    finer = dataclasses.replace(too_stiff, plant=dataclasses.replace(too_stiff.plant, substeps=40))
+    T.check_transmission_stability(finer)  # the same spring at an 8x finer step is fine

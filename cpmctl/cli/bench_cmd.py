@@ -24,12 +24,13 @@ import time
 
 from cpmctl.errors import CommandError
 
-PARTS = ("law", "cycle", "realtime")
+PARTS = ("law", "cycle", "realtime", "engines")
 GOALS = {"cycle_us_median": 50.0, "period_error_us_p99": 100.0}
 PART_KEYS = {
     "law": ("law_us_median", "law_numpy_us_median", "law_speedup", "jit_compile_cold_s", "jit_load_warm_s"),
     "cycle": ("cycle_us_median", "cycle_us_p99"),
     "realtime": ("period_error_us_p99", "missed_cycles"),
+    "engines": ("engine_pinocchio_lockstep_factor",),  # cpmctl.bench.engines: each plant engine in lock-step
 }
 
 
@@ -140,6 +141,10 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
     if part == "cycle":
         n, warm = (1000, 200) if args.quick else (10000, 1000)
         return cyc.run_cycle(cycles=n, warmup=warm, controller_config=args.config, emulator_config=args.emulator_config)
+    if part == "engines":
+        from cpmctl.bench import engines
+
+        return engines.run(quick=args.quick)
     from cpmctl.bench.realtime import run_realtime
 
     return run_realtime(seconds=seconds, runs=args.runs, controller_config=args.config,

@@ -174,6 +174,11 @@ class StructureSection:
     )
     pwm_step: float = param(unit="V", rule=between(0.0, 1.0), default=0.0, doc="amplifier output resolution; 0: exact")
     pwm_dead_band: float = param(unit="V", rule=between(0.0, 2.0), default=0.0, doc="|u| below this gives 0 V")
+    waist_encoder: str = param(
+        default="motor", choices=("motor", "arm"),
+        doc="where the waist encoder reads: the motor shaft (before the worm's backlash, as on the CPM) "
+        "or the arm (after it; reported as r_1 q_1 like the motor angle)",
+    )
 
     def _check(self, err: Err) -> None:
         if self.waist_backlash > 0 and self.worm_stiffness == 0:

@@ -36,14 +36,6 @@ from cpmctl.errors import ModelError
 
 STATE = 20
 _LOAD = (ARM_Q[0], ROD_Q[0], ROD_Q[1], ROD_Q[2])  # load coordinate of axis i in Q: q1, s_shoulder, s_elbow, s_wrist
-# G[a, col] of the velocity map Q' = G q': kind of row a (0 arm, 1 housing, 2 rod) and its column
-_ROW_KIND = np.zeros(N_Q, dtype=np.int64)
-_ROW_COL = np.zeros(N_Q, dtype=np.int64)
-for _i, _a in enumerate(ARM_Q):
-    _ROW_KIND[_a], _ROW_COL[_a] = 0, _i
-for _j in range(3):
-    _ROW_KIND[HOUSING_Q[_j]], _ROW_COL[HOUSING_Q[_j]] = 1, _j + 1
-    _ROW_KIND[ROD_Q[_j]], _ROW_COL[ROD_Q[_j]] = 2, _j + 1
 
 
 @njit(cache=True)
@@ -54,36 +46,37 @@ def plant_friction_k(qd, Xf, tau):
 
 
 @njit(cache=True)
-def prepare_k(x, k_prev, c, x_stage, C, Q, QD, gphi, gs, gamma):
-    """x_stage = x + c k_prev, then the tree's Q, Q', gamma at that stage (loop closure)."""
-    for i in range(STATE):
-        x_stage[i] = x[i] + c * k_prev[i]
-    loop_closure_k(x_stage[0:4], x_stage[4:8], C, Q, QD, gphi, gs, gamma)
-
-
-@njit(cache=True)
-def _g_entry(a, col, gphi, gs):
-    """G[a, col] of the 10 x 4 velocity map Q' = G q'."""
-    if _ROW_COL[a] != col:
-        return 0.0
-    kind = _ROW_KIND[a]
-    if kind == 0:
-        return 1.0
-    return gphi[col - 1] if kind == 1 else gs[col - 1]
+def _column(c, gphi, gs, rows, vals):
+    """The nonzeros of column c of the 10 x 4 velocity map Q' = G q' (1 for the waist, 3 else)."""
+    rows[0] = ARM_Q[c]
+    vals[0] = 1.0
+    if c == 0:
+        return 1
+    rows[1] = HOUSING_Q[c - 1]
+    vals[1] = gphi[c - 1]
+    rows[2] = ROD_Q[c - 1]
+    vals[2] = gs[c - 1]
+    return 3
 
 
 @njit(cache=True)
 def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv, tau, xdot):
-    """xdot (20,) at the stage state xs; Mt: crba's upper triangle, b = rnea(Q, Q', gamma)."""
+    """xdot (20,) at the stage state xs. In: Mt, crba's upper triangle; b, the tree's nonlinear
+    effects C Q' + g at (Q, Q'). Both are overwritten (b becomes rnea(Q, Q', gamma) + motor terms)."""
     for a in range(N_Q):
         f[a] = 0.0
     plant_friction_k(xs[4:8], Xf, tau)
     for i in range(4):
         f[ARM_Q[i]] = tau[i]
-    # Symmetrise M_tree from its upper triangle; motors, transmissions, end stops
+    # Symmetrise M_tree from its upper triangle; b += M_tree gamma; motors, transmissions, end stops
     for a in range(N_Q):
         for c in range(a + 1, N_Q):
             Mt[c, a] = Mt[a, c]
+    for a in range(N_Q):
+        acc = 0.0
+        for c in range(N_Q):
+            acc += Mt[a, c] * gamma[c]
+        b[a] += acc
     for i in range(4):
         base = T.NS * i
         k = _LOAD[i]
@@ -104,40 +97,79 @@ def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv
             xdot[8 + i] = w
             xdot[12 + i] = (force - ftr) / S[base + T.M_ROT]
         xdot[16 + i] = di
-    # reduced equations G^T M G q'' = G^T (f - b)
+    # reduced equations G^T M G q'' = G^T (f - b), over the nonzeros of G
+    rows = np.empty((4, 3), dtype=np.int64)
+    vals = np.empty((4, 3))
+    nnz = np.empty(4, dtype=np.int64)
+    for c in range(4):
+        nnz[c] = _column(c, gphi, gs, rows[c], vals[c])
     for r in range(4):
         acc = 0.0
-        for a in range(N_Q):
-            acc += _g_entry(a, r, gphi, gs) * (f[a] - b[a])
+        for u in range(nnz[r]):
+            a = rows[r, u]
+            acc += vals[r, u] * (f[a] - b[a])
         rhs[r] = acc
-        for c in range(4):
+        for c in range(r, 4):
             s = 0.0
-            for a in range(N_Q):
-                ga = _g_entry(a, r, gphi, gs)
-                if ga == 0.0:
-                    continue
-                for e in range(N_Q):
-                    s += ga * Mt[a, e] * _g_entry(e, c, gphi, gs)
+            for u in range(nnz[r]):
+                for v in range(nnz[c]):
+                    s += vals[r, u] * Mt[rows[r, u], rows[c, v]] * vals[c, v]
             Mr[r, c] = s
+            Mr[c, r] = s
     lu_factor_k(Mr, piv, 4)
     lu_solve_k(Mr, piv, rhs, xdot[4:8], 4)
     for i in range(4):
         xdot[i] = xs[4 + i]
 
 
+# the scratch vector W of one plant: offsets of its pieces
+W_XS, W_Q, W_QD, W_GAMMA, W_GPHI, W_GS, W_F, W_RHS, W_PIV, W_TAU, W_USAT, W_MR = (
+    0, 20, 30, 40, 50, 53, 56, 66, 70, 74, 78, 82)
+W_LEN = 98
+
+
 @njit(cache=True)
-def combine_k(x, k1, k2, k3, k4, h):
+def start_k(x, W, C):
+    """The first RK4 stage's state is x: its tree coordinates (loop closure)."""
+    xs = W[W_XS : W_XS + STATE]
     for i in range(STATE):
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        xs[i] = x[i]
+    loop_closure_k(xs[0:4], xs[4:8], C, W[W_Q : W_Q + N_Q], W[W_QD : W_QD + N_Q], W[W_GPHI : W_GPHI + 3],
+                   W[W_GS : W_GS + 3], W[W_GAMMA : W_GAMMA + N_Q])
+
+
+@njit(cache=True)
+def stage_k(stage, x, K, W, Mt, nle, S, Xf, C, h):
+    """RK4 stage ``stage`` (0..3): its derivative into K[stage] from pinocchio's Mt, nle at the
+    stage state, then the next stage's state and tree coordinates (after stage 3: x advanced)."""
+    xs = W[W_XS : W_XS + STATE]
+    Q = W[W_Q : W_Q + N_Q]
+    QD = W[W_QD : W_QD + N_Q]
+    gamma = W[W_GAMMA : W_GAMMA + N_Q]
+    gphi = W[W_GPHI : W_GPHI + 3]
+    gs = W[W_GS : W_GS + 3]
+    derivative_k(xs, W[W_USAT : W_USAT + 4], Mt, nle, QD, Q, gphi, gs, gamma, S, Xf, W[W_F : W_F + N_Q],
+                 W[W_MR : W_MR + 16].reshape((4, 4)), W[W_RHS : W_RHS + 4], W[W_PIV : W_PIV + 4],
+                 W[W_TAU : W_TAU + 4], K[stage])
+    if stage < 3:
+        c = h if stage == 2 else 0.5 * h
+        for i in range(STATE):
+            xs[i] = x[i] + c * K[stage, i]
+    else:
+        for i in range(STATE):
+            x[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
+            xs[i] = x[i]
+    loop_closure_k(xs[0:4], xs[4:8], C, Q, QD, gphi, gs, gamma)
 
 
 @njit(cache=True)
 def motor_side_view_k(x, Q, S, meas):
-    """What the encoders see: waist motor-shaft angle r_1 m_1 [rad], motor-side extensions m_2..m_4 [m]."""
+    """What the encoders see: waist motor-shaft angle r_1 m_1 [rad] (or r_1 q_1 with the encoder on the
+    arm side of the worm), motor-side extensions m_2..m_4 [m]."""
     for i in range(4):
         if S[T.NS * i + T.ELASTIC] == 0.0:
             x[8 + i] = Q[_LOAD[i]]
-    meas[0] = S[T.RATIO] * x[8]
+    meas[0] = S[T.RATIO] * (x[0] if S[T.WAIST_ENC_ARM] != 0.0 else x[8])
     for i in range(1, 4):
         meas[i] = x[8 + i]
 
@@ -174,12 +206,11 @@ class PinocchioPlant:
         self.voltage_limit = float(self.S[T.V_LIM])
         self.waist_ratio = float(self.S[T.RATIO])
         z = np.zeros
-        self._Q, self._QD, self._gamma = z(N_Q), z(N_Q), z(N_Q)
-        self._gphi, self._gs = z(3), z(3)
-        self._k = z((5, STATE))  # k1..k4 and a zero row
-        self._xs = z(STATE)
-        self._f, self._Mr, self._rhs, self._piv, self._tau = z(N_Q), z((4, 4)), z(4), z(4), z(4)
-        self._usat = z(4)
+        self._W = W = z(W_LEN)
+        self._Q, self._QD, self._gamma = W[W_Q : W_Q + N_Q], W[W_QD : W_QD + N_Q], W[W_GAMMA : W_GAMMA + N_Q]
+        self._gphi, self._gs = W[W_GPHI : W_GPHI + 3], W[W_GS : W_GS + 3]
+        self._usat = W[W_USAT : W_USAT + 4]
+        self._k = z((4, STATE))  # RK4 stages k1..k4
         self.x = z(STATE)
         self.u_applied = z(4)
         self.limited_mask = 0
@@ -211,28 +242,19 @@ class PinocchioPlant:
         x = self.x if x is None else x
         loop_closure_k(x[0:4], x[4:8], self.C, self._Q, self._QD, self._gphi, self._gs, self._gamma)
 
-    def _derivative(self, k_prev, c, out) -> None:
-        xs = self._xs
-        prepare_k(self.x, k_prev, c, xs, self.C, self._Q, self._QD, self._gphi, self._gs, self._gamma)
-        pin, model, data = self.pin, self.model, self.data
-        Mt = pin.crba(model, data, self._Q)
-        b = pin.rnea(model, data, self._Q, self._QD, self._gamma)
-        derivative_k(xs, self._usat, Mt, b, self._QD, self._Q, self._gphi, self._gs, self._gamma, self.S,
-                     self.Xf, self._f, self._Mr, self._rhs, self._piv, self._tau, out)
-
     def step(self, u) -> int:
-        """Advance one control period with voltages u (4,) [V]; returns the clip mask."""
+        """Advance one control period with voltages u (4,) [V]; returns the clip mask.
+
+        Hot path: per RK4 stage two pinocchio calls (crba, nonLinearEffects) and one kernel."""
         u_arr = u if isinstance(u, np.ndarray) and u.dtype == np.float64 else np.asarray(u, dtype=np.float64)
         self.limited_mask = T.amplifier_k(u_arr, self.S, self._usat)
-        k1, k2, k3, k4, zero = self._k
-        h = self.h
+        x, K, W, S, Xf, C, h = self.x, self._k, self._W, self.S, self.Xf, self.C, self.h
+        Q, QD, model, data = self._Q, self._QD, self.model, self.data
+        crba, nle = self.pin.crba, self.pin.nonLinearEffects
+        start_k(x, W, C)
         for _ in range(self.substeps):
-            self._derivative(zero, 0.0, k1)
-            self._derivative(k1, 0.5 * h, k2)
-            self._derivative(k2, 0.5 * h, k3)
-            self._derivative(k3, h, k4)
-            combine_k(self.x, k1, k2, k3, k4, h)
-        self._close()
+            for stage in range(4):
+                stage_k(stage, x, K, W, crba(model, data, Q), nle(model, data, Q, QD), S, Xf, C, h)
         motor_side_view_k(self.x, self._Q, self.S, self.encoder_view)
         self.u_applied[:] = self._usat
         self.cycles += 1

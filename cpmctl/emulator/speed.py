@@ -5,7 +5,7 @@
 Three figures, each as real-time factor = simulated time / wall time at the scenario's control
 period (1 kHz by default):
 
-* ``plant``: the true plant alone, one numba call per period (TruePlant.step);
+* ``plant``: the true plant alone (TruePlant.step: one numba call per period; or the scenario's engine);
 * ``emulator``: one whole lock-step cycle of the emulated device, from a VOLTAGE_CMD frame in to
   the encoder frames out (firmware twin, encoders, faults, codec on the emulator's side);
 * ``round_trip``: also the host's side through the protocol codec and the in-memory link
@@ -25,7 +25,7 @@ import numpy as np
 from cpmctl.config.emulator import EmulatorConfig, load_emulator
 from cpmctl.emulator.device import LOCKSTEP, EmulatedDevice
 from cpmctl.emulator.inprocess import InProcessEmulator
-from cpmctl.emulator.plant import TruePlant
+from cpmctl.emulator.plant import make_plant
 from firmware_protocol import (
     CommandCode,
     CountingDecoder,
@@ -44,7 +44,7 @@ def _best(fn, repeats: int = 3) -> float:
 
 
 def plant_seconds_per_cycle(cfg: EmulatorConfig, cycles: int) -> float:
-    plant = TruePlant(cfg)
+    plant = make_plant(cfg)
     u = np.array(_U)
     plant.step(u)
 

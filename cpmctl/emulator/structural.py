@@ -61,7 +61,8 @@ STOP_C = 4 * NS + 1
 V_LIM = 4 * NS + 2
 PWM_STEP = 4 * NS + 3
 PWM_DB = 4 * NS + 4
-S_LEN = 4 * NS + 5
+WAIST_ENC_ARM = 4 * NS + 5  # 1.0: the waist encoder reads the arm side of the worm
+S_LEN = 4 * NS + 6
 
 
 def _motor_data(params: RobotParams, i: int) -> tuple[float, float, float, float]:
@@ -113,16 +114,63 @@ def pack_structure(cfg: EmulatorConfig, params: RobotParams, stop_k: float, stop
     S[V_LIM] = params.voltage_limit
     S[PWM_STEP] = st.pwm_step
     S[PWM_DB] = st.pwm_dead_band
+    S[WAIST_ENC_ARM] = 1.0 if st.waist_encoder == "arm" else 0.0
     return S
 
 
 def check_engine(cfg: EmulatorConfig) -> None:
-    """Load-time checks of a pinocchio scenario: the library is there, the motor split is physical."""
+    """Load-time checks of a pinocchio scenario: the library is there, the motor split is physical,
+    the elastic transmissions are stable at the integrator step."""
     from cpmctl.emulator.pin_chain import import_pinocchio
-    from cpmctl.emulator.true_params import true_params
 
     import_pinocchio(cfg.source)
-    pack_structure(cfg, true_params(cfg), cfg.plant.end_stop_stiffness, cfg.plant.end_stop_damping)
+    if any(cfg.structure.screw_stiffness) or cfg.structure.worm_stiffness or any(cfg.structure.motor_inductance):
+        check_transmission_stability(cfg)
+
+
+STABILITY_MARGIN = 1.0  # allowed h omega and h lambda (RK4's limits: 2.83 and 2.78), as the friction check
+_GRID = 6  # samples per pitch joint over its range
+
+
+def check_transmission_stability(cfg: EmulatorConfig) -> None:
+    """ConfigError naming the key when a transmission spring (h omega) or damper (h lambda) or an
+    armature (h R / L) is too stiff for the RK4 step h. Each elastic axis is two masses on a spring:
+    omega^2 = k (1/m_rot + 1/m_load), lambda = c (1/m_rot + 1/m_load), with 1/m_load the largest
+    arm-side inverse inertia on the load coordinate over the joint-limit box (its rotor removed)."""
+    import itertools
+
+    from cpmctl.emulator.engine_pinocchio import PinocchioPlant
+
+    plant = PinocchioPlant(cfg)
+    S, h = plant.S, cfg.substep
+    lim = [getattr(plant.params.joint_limits, n) for n in JOINTS]
+    inv_load = np.zeros(4)
+    for q234 in itertools.product(*[np.linspace(lo, hi, _GRID) for lo, hi in lim[1:]]):
+        q = np.array([0.0, *q234])
+        M, _ = plant.reduced_terms(q, np.zeros(4))
+        slope = np.r_[1.0, plant._gs]  # d(load coordinate)/dq
+        for i in range(4):
+            M[i, i] -= S[NS * i + M_ROT] * slope[i] ** 2
+        inv_load = np.maximum(inv_load, np.diag(np.linalg.inv(M)) * slope**2)
+    st = cfg.structure
+    for i in range(4):
+        base = NS * i
+        if st.motor_inductance[i] > 0 and h * S[base + RES] / st.motor_inductance[i] > STABILITY_MARGIN:
+            raise ConfigError(cfg.source, f"structure.motor_inductance[{i}]",
+                              f"L/R = {st.motor_inductance[i] / S[base + RES]:.3g} s is too short for the integrator "
+                              f"step {h:.3g} s (h R/L must be <= {STABILITY_MARGIN:g}); raise plant.substeps")
+        if S[base + ELASTIC] == 0.0:
+            continue
+        inv = inv_load[i] + 1.0 / S[base + M_ROT]
+        key = "worm" if i == 0 else "screw"
+        idx = "" if i == 0 else f"[{i - 1}]"
+        for what, value in ((f"{key}_stiffness", h * math.sqrt(S[base + K_TR] * inv)),
+                            (f"{key}_damping", h * S[base + C_TR] * inv)):
+            if value > STABILITY_MARGIN:
+                raise ConfigError(cfg.source, f"structure.{what}{idx}",
+                                  f"{JOINTS[i]}: h x rate = {value:.3g} at the integrator step {h:.3g} s (arm-side "
+                                  f"inverse inertia up to {inv_load[i]:.3g}); must be <= {STABILITY_MARGIN:g}: "
+                                  f"soften it or raise plant.substeps")
 
 
 @njit(cache=True)
