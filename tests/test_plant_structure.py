@@ -117,3 +117,24 @@ def test_a_transmission_too_stiff_for_the_step_is_a_config_error(structural):
         T.check_transmission_stability(too_stiff)
     finer = dataclasses.replace(too_stiff, plant=dataclasses.replace(too_stiff.plant, substeps=40))
     T.check_transmission_stability(finer)  # the same spring at an 8x finer step is fine
+
+
+def test_sweep_draws_the_structure_within_its_ranges_and_keeps_it_physical(structural):
+    from cpmctl.emulator.true_params import true_params
+    from cpmctl.experiments.sweep import ARMATURE_LAG_S, random_plant
+
+    rng = np.random.default_rng(5)
+    base = structural.structure
+    seen_backlash = []
+    for _ in range(8):
+        cfg, draws = random_plant(structural, rng)
+        st = cfg.structure
+        assert 0.0 <= st.waist_backlash <= 2 * base.waist_backlash
+        assert all(0.0 <= x <= 2 * b for x, b in zip(st.nut_play, base.nut_play, strict=True))
+        assert all(0.5 * b <= x <= 2 * b for x, b in zip(st.screw_stiffness, base.screw_stiffness, strict=True))
+        lags = [ind / res for ind, res in zip(st.motor_inductance, st.motor_resistance, strict=True)]
+        assert all(ARMATURE_LAG_S[0] <= x <= ARMATURE_LAG_S[1] for x in lags)
+        S = T.pack_structure(cfg, true_params(cfg), 0.0, 0.0)  # raises if the back-EMF exceeded the damping
+        assert np.all(S[[T.NS * i + T.BMECH for i in range(4)]] >= 0.0)
+        seen_backlash.append(st.waist_backlash)
+    assert np.std(seen_backlash) > 0.1 * base.waist_backlash  # really drawn

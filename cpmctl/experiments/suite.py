@@ -92,9 +92,14 @@ def run_sweep(
     substeps: list[int] = []  # RK4 substeps per period each drawn plant needed (numerics, not a draw)
     from cpmctl.emulator.stability import check_friction_stability
 
+    check = check_friction_stability
+    if base.structure.present:
+        from cpmctl.emulator.structural import check_transmission_stability
+
+        check = lambda c: (check_friction_stability(c), check_transmission_stability(c))  # noqa: E731
     for i in range(samples):
         cfg, draws = random_plant(base, rng)
-        cfg = _stable_integrator(cfg, check_friction_stability)
+        cfg = _stable_integrator(cfg, check)
         substeps.append(cfg.plant.substeps)
         draws_all.append(draws)
         for spec in exp.runs:

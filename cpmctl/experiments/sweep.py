@@ -3,6 +3,11 @@
 Every mass, centre of mass, inertia tensor, actuator mass and motor constant (J_m, B, K) is
 scaled by its own factor drawn uniformly in [1 - 0.4, 1 + 0.4]; the scenario's friction by a
 factor in [0.5, 2] per joint. The controller (and its model) stays the nominal one.
+
+On a scenario with a ``structure:`` section (the pinocchio engine) the structural terms are drawn
+too (:func:`random_structure`): backlash, nut play and the PWM dead band in [0, 2] x the
+scenario's, transmission stiffness and damping x [0.5, 2], the armature lag L/R in [0.5, 2] ms
+and the back-EMF share K^2 R / b of each motor's damping in [0.5, 1].
 """
 
 from __future__ import annotations
@@ -67,7 +72,48 @@ def random_plant(base: EmulatorConfig, rng: np.random.Generator) -> tuple[Emulat
         motor_B_scale=1.0,
         motor_J_scale=1.0,
     )
-    return dataclasses.replace(base, robot=robot, plant=plant, friction=friction), draws
+    cfg = dataclasses.replace(base, robot=robot, plant=plant, friction=friction)
+    if base.structure.present:
+        cfg = random_structure(cfg, rng, draws)
+    return cfg, draws
+
+
+STRUCTURE_PLAY = (0.0, 2.0)  # backlash, nut play, dead band: x the scenario's
+STRUCTURE_STIFFNESS = (0.5, 2.0)  # transmission stiffness and damping: x the scenario's
+ARMATURE_LAG_S = (0.5e-3, 2.0e-3)  # L/R [s]
+BACK_EMF_SHARE = (0.5, 1.0)  # K^2 R / b: the part of the motor's damping that is back-EMF
+
+
+def random_structure(cfg: EmulatorConfig, rng: np.random.Generator, draws: dict) -> EmulatorConfig:
+    """The scenario's structural terms drawn within their ranges (module docstring); R and L follow
+    from the drawn motor (K, b) so that the bearing drag b - K^2 R stays >= 0."""
+    st = cfg.structure
+    u = lambda lo_hi: float(rng.uniform(*lo_hi))
+    robot: RobotParams = cfg.robot  # type: ignore[assignment]
+    R, L = [], []
+    for i, name in enumerate(JOINTS):
+        mot = getattr(robot.motors, name)
+        b_rotor = mot.B if i == 0 else mot.B / (mot.gear_ratio * mot.lead_rho)
+        share, lag = u(BACK_EMF_SHARE), u(ARMATURE_LAG_S)
+        R.append(share * b_rotor / mot.K**2)
+        L.append(lag * R[-1])
+        draws.update({f"{name}_motor.back_emf_share": share, f"{name}_motor.L_over_R_s": lag})
+    play = [u(STRUCTURE_PLAY) for _ in range(5)]
+    stiff = [u(STRUCTURE_STIFFNESS) for _ in range(8)]
+    draws.update({"structure.play": play, "structure.stiffness_damping": stiff})
+    new = dataclasses.replace(
+        st,
+        motor_resistance=tuple(R),
+        motor_inductance=tuple(L),
+        waist_backlash=st.waist_backlash * play[0],
+        nut_play=tuple(x * s for x, s in zip(st.nut_play, play[1:4], strict=True)),
+        pwm_dead_band=st.pwm_dead_band * play[4],
+        worm_stiffness=st.worm_stiffness * stiff[0],
+        worm_damping=st.worm_damping * stiff[1],
+        screw_stiffness=tuple(x * s for x, s in zip(st.screw_stiffness, stiff[2:5], strict=True)),
+        screw_damping=tuple(x * s for x, s in zip(st.screw_damping, stiff[5:8], strict=True)),
+    )
+    return dataclasses.replace(cfg, structure=new)
 
 
 def summarise(values: list[float]) -> dict:
