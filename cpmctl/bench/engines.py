@@ -19,6 +19,7 @@ import numpy as np
 from cpmctl.config.emulator import EmulatorConfig, load_emulator
 from cpmctl.emulator.device import LOCKSTEP, EmulatedDevice
 from cpmctl.emulator.plant import make_plant
+from cpmctl.errors import ConfigError
 from firmware_protocol import CommandCode, DeviceCommand, VersionRequest, VoltageCommand, encode
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -68,14 +69,15 @@ def measure(cfg: EmulatorConfig, batches: int, batch: int) -> dict:
 def run(quick: bool = False) -> dict:
     batches, batch = (5, 50) if quick else (15, 200)
     base = load_emulator(str(CONFIG / "emulator.yaml"))
-    cases = {
-        "native": base,
-        "pinocchio": dataclasses.replace(base, plant=dataclasses.replace(base.plant, engine="pinocchio")),
-        "pinocchio_structural": load_emulator(str(CONFIG / "emulator-structural.yaml")),
-    }
-    engines = {name: measure(cfg, batches, batch) for name, cfg in cases.items()}
-    return {
-        "engines": engines,
-        "engine_pinocchio_lockstep_factor": engines["pinocchio_structural"]["realtime_factor"],
-        "engine_goal_factor": GOAL_FACTOR,
-    }
+    engines: dict[str, dict] = {"native": measure(base, batches, batch)}
+    try:  # the pinocchio engine is an optional extra: without it, say so and keep the native figure
+        cases = {
+            "pinocchio": dataclasses.replace(base, plant=dataclasses.replace(base.plant, engine="pinocchio")),
+            "pinocchio_structural": load_emulator(str(CONFIG / "emulator-structural.yaml")),
+        }
+        engines.update({name: measure(cfg, batches, batch) for name, cfg in cases.items()})
+        factor = engines["pinocchio_structural"]["realtime_factor"]
+    except ConfigError as err:
+        engines["pinocchio"] = {"unavailable": str(err)}
+        factor = None
+    return {"engines": engines, "engine_pinocchio_lockstep_factor": factor, "engine_goal_factor": GOAL_FACTOR}
