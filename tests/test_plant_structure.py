@@ -138,3 +138,12 @@ def test_sweep_draws_the_structure_within_its_ranges_and_keeps_it_physical(struc
         assert np.all(S[[T.NS * i + T.BMECH for i in range(4)]] >= 0.0)
         seen_backlash.append(st.waist_backlash)
     assert np.std(seen_backlash) > 0.1 * base.waist_backlash  # really drawn
+
+
+def test_kernels_compiled_against_another_layout_are_refused():
+    from cpmctl.emulator import engine_pinocchio, pin_constraint
+
+    T.check_layout(T.layout_seen_k, pin_constraint.layout_seen_k, engine_pinocchio.layout_seen_k)
+    stale = lambda: (*T.LAYOUT[:-1], -1)  # a cache built before an index moved  # noqa: E731
+    with pytest.raises(ImportError, match="numba cache compiled against another layout"):
+        T.check_layout(stale)

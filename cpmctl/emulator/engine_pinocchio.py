@@ -35,6 +35,7 @@ from cpmctl.emulator.true_params import true_params
 from cpmctl.errors import ModelError
 
 STATE = 20
+_LAYOUT = T.LAYOUT
 _LOAD = (ARM_Q[0], ROD_Q[0], ROD_Q[1], ROD_Q[2])  # load coordinate of axis i in Q: q1, s_shoulder, s_elbow, s_wrist
 
 
@@ -186,11 +187,24 @@ def friction_vector(cfg: EmulatorConfig) -> np.ndarray:
     return Xf
 
 
+_layout_checked = False
+
+
+def _check_layout() -> None:
+    global _layout_checked
+    if not _layout_checked:
+        from cpmctl.emulator import pin_constraint
+
+        T.check_layout(T.layout_seen_k, pin_constraint.layout_seen_k, layout_seen_k)
+        _layout_checked = True
+
+
 class PinocchioPlant:
     """The same interface as :class:`cpmctl.emulator.plant.TruePlant`, on the independent engine."""
 
     def __init__(self, cfg: EmulatorConfig):
         self.pin = import_pinocchio(cfg.source)
+        _check_layout()
         self.cfg = cfg
         self.params = true_params(cfg)
         if cfg.plant.actuator_inertia != "varying":
@@ -338,3 +352,9 @@ def _vec4(x, what: str) -> np.ndarray:
     if a.shape != (4,) or not np.all(np.isfinite(a)):
         raise ModelError(f"PinocchioPlant: {what} must be 4 finite numbers, got {np.asarray(x).tolist()}")
     return a
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The index layout this module's cached kernels were compiled with."""
+    return _LAYOUT

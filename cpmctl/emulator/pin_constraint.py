@@ -22,6 +22,7 @@ import math
 from numba import njit
 
 from cpmctl.emulator.pin_chain import ARM_Q, HOUSING_Q, ROD_Q
+from cpmctl.emulator.structural import LAYOUT as _LAYOUT
 
 # A (15,) row of actuator constants: per actuator [a, h, beta, L, housing_angle]
 PER_ACT = 5
@@ -72,3 +73,9 @@ def loop_closure_k(q, qd, C, Q, QD, g_phi, g_s, gamma):
         g_s[j] = ds
         gamma[kp] = ddphi * v * v
         gamma[ks] = dds * v * v
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The index layout this module's cached kernels were compiled with."""
+    return _LAYOUT

@@ -64,6 +64,22 @@ PWM_DB = 4 * NS + 4
 WAIST_ENC_ARM = 4 * NS + 5  # 1.0: the waist encoder reads the arm side of the worm
 S_LEN = 4 * NS + 6
 
+# Every index the kernels of this engine compile in (numba caches a kernel keyed on its OWN source
+# file: a kernel compiled against older indices would read the wrong entries, see check_layout).
+from cpmctl.emulator.pin_chain import ARM_Q, HOUSING_Q, ROD_Q  # noqa: E402
+
+LAYOUT = (RATIO, M_ROT, KU, BL, KT, RES, IND, BMECH, ELASTIC, K_TR, C_TR, GAP, DMIN, DMAX, NS, STOP_K, STOP_C,
+          V_LIM, PWM_STEP, PWM_DB, WAIST_ENC_ARM, S_LEN, *ARM_Q, *HOUSING_Q, *ROD_Q)
+
+
+def check_layout(*layout_seen_functions) -> None:
+    """Raise ImportError if a kernel module was compiled (and cached) against other indices."""
+    for fn in layout_seen_functions:
+        seen = tuple(fn())
+        if seen != LAYOUT:
+            raise ImportError(f"{fn.__module__}: numba cache compiled against another layout {seen} (now {LAYOUT}); "
+                              "delete that module's __pycache__/*.nbi and *.nbc files (or NUMBA_CACHE_DIR)")
+
 
 def _motor_data(params: RobotParams, i: int) -> tuple[float, float, float, float]:
     """(n, J_rot, K, b) of axis i at the rotor."""
@@ -171,6 +187,14 @@ def check_transmission_stability(cfg: EmulatorConfig) -> None:
                                   f"{JOINTS[i]}: h x rate = {value:.3g} at the integrator step {h:.3g} s (arm-side "
                                   f"inverse inertia up to {inv_load[i]:.3g}); must be <= {STABILITY_MARGIN:g}: "
                                   f"soften it or raise plant.substeps")
+
+
+_LAYOUT = LAYOUT
+
+
+@njit(cache=True)
+def layout_seen_k():
+    return _LAYOUT
 
 
 @njit(cache=True)
