@@ -27,14 +27,15 @@ import time
 
 from cpmctl.errors import CommandError
 
-PARTS = ("law", "cycle", "realtime", "soak")
-DEFAULT_PARTS = ("law", "cycle", "realtime")  # soak only when asked for: it takes minutes a run
+PARTS = ("law", "cycle", "realtime", "soak", "engines")
+DEFAULT_PARTS = ("law", "cycle", "realtime", "engines")  # soak only when asked for: it takes minutes a run
 GOALS = {"cycle_us_median": 50.0, "period_error_us_p99": 100.0}
 PART_KEYS = {
     "law": ("law_us_median", "law_numpy_us_median", "law_speedup", "jit_compile_cold_s", "jit_load_warm_s"),
     "cycle": ("cycle_us_median", "cycle_us_p99"),
     "realtime": ("period_error_us_p99", "missed_cycles"),
     "soak": ("soak_faults", "soak_transversal_max_mm", "soak_period_error_us_p99", "soak_exec_us_p99"),
+    "engines": ("engine_pinocchio_lockstep_factor",),  # cpmctl.bench.engines: each plant engine in lock-step
 }
 
 
@@ -153,6 +154,10 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
 
         return run_soak(runs=args.runs, transport=args.transport, timeline=SHORT_TIMELINE if args.quick else TIMELINE,
                         controller_config=args.config, emulator_config=args.emulator_config)
+    if part == "engines":
+        from cpmctl.bench import engines
+
+        return engines.run(quick=args.quick)
     from cpmctl.bench.realtime import run_realtime
 
     return run_realtime(seconds=seconds, runs=args.runs, controller_config=args.config,
