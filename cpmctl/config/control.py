@@ -9,14 +9,16 @@ K must make A_perp + B_perp K Hurwitz (and so must K + K0); a failing eigenvalue
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from cpmctl.config.schema import each, ge, gt, param
+from cpmctl.config.schema import between, each, ge, gt, param
 from cpmctl.control.gains import check_hurwitz, pack_pid_gains, pack_tfl_gains
 from cpmctl.errors import ConfigError, GainError, PathError
+from cpmctl.model.power_screw import capacity_factors
 from cpmctl.paths.spec import CirclePath
 
 Err = Callable[[str, str], None]
@@ -108,11 +110,41 @@ class SingularitySection:
 
 
 @dataclass(frozen=True)
+class ScrewFrictionSection:
+    """The drives' thread friction as a known term of the TFL law's model (cpmctl.model.power_screw):
+    a screw or worm of lead angle lambda and friction angle phi adds |G_i| (1/eta_fwd - 1) raising and
+    |G_i| (1 - eta_back) lowering, eta_fwd = tan(lambda)/tan(lambda + phi), eta_back =
+    tan(lambda - phi)/tan(lambda), against the motion. Defaults: the CPM's nominal drives."""
+
+    enabled: bool = param(default=False, doc="false: the ideal transmission of (15)")
+    lead_angle: tuple[float, ...] = param(
+        unit="rad", shape=(4,), rule=each(between(0.001, 0.7)), default=(0.0524, 0.1578, 0.1578, 0.1578),
+        doc="lambda, [worm, shoulder, elbow, wrist screws]; screws atan(lead / (pi d_m))",
+    )
+    friction_angle: tuple[float, ...] = param(
+        unit="rad", shape=(4,), rule=each(between(0.0, 0.7)), default=(0.0995, 0.192, 0.192, 0.192),
+        doc="phi = atan(mu / cos(thread half-angle)); 0 = a frictionless drive",
+    )
+    velocity_scale: float = param(unit="rad/s", rule=gt(0), default=0.02, doc="sgn(q') ~ tanh(q' / this)")
+
+    def _check(self, err: Err) -> None:
+        for i, (lam, phi) in enumerate(zip(self.lead_angle, self.friction_angle, strict=True)):
+            if lam + phi > math.radians(80.0):
+                err(f"friction_angle[{i}]", f"lead angle {lam:.4g} + friction angle {phi:.4g} rad exceeds 80 deg")
+
+    def factors(self) -> tuple[tuple[float, ...], tuple[float, ...], float]:
+        """(raise (4,), lower (4,), v_s) for pack_tfl_gains."""
+        f = [capacity_factors(lam, phi) for lam, phi in zip(self.lead_angle, self.friction_angle, strict=True)]
+        return tuple(a for a, _ in f), tuple(b for _, b in f), self.velocity_scale
+
+
+@dataclass(frozen=True)
 class ControllersSection:
     transversal: TransversalSection
     tangential: TangentialSection
     pid: PidSection
     singularity: SingularitySection
+    screw_friction: ScrewFrictionSection = param(default=ScrewFrictionSection())
 
 
 @dataclass(frozen=True)
@@ -145,6 +177,7 @@ class ControlConfig:
             integral_limit=t.integral_limit, speed_ref=t.speed_ref if speed_ref is None else speed_ref,
             voltage_limit=self.model.voltage_limit, margin_floor=s.margin_floor,  # type: ignore[attr-defined]
             centre_tolerance=s.centre_tolerance, authority_floor=s.authority_floor,
+            screw_friction=c.screw_friction.factors() if c.screw_friction.enabled else None,
         )
 
     def pid_gains(self, speed_ref: float | None = None) -> np.ndarray:

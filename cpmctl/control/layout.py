@@ -22,7 +22,11 @@ G_VLIM = 60  # voltage limit |u_i| <= this [V]
 G_MARGIN_FLOOR = 61  # singular when rcond_1(beta) < this
 G_CENTRE_TOL = 62  # singular when rho_c (distance from the circle's axis) < this [m]
 G_AUTH_FLOOR = 63  # singular when min_i |dl_i/dq_i| < this [m/rad] (actuator authority)
-TFL_GAINS_LEN = 64
+G_SCREW_ON = 64  # 1: add the drives' thread friction tau_f (cpmctl.model.power_screw) to C~ q' + G
+G_SCREW_RAISE = 65  # (4) 1/eta_fwd - 1 per joint (waist worm, shoulder, elbow, wrist screws)
+G_SCREW_LOWER = 69  # (4) 1 - eta_back per joint
+G_SCREW_VSCALE = 73  # v_s of sgn(q') ~ tanh(q'/v_s) [rad/s]
+TFL_GAINS_LEN = 74
 
 MODE_STATE_FEEDBACK = 0.0  # v_perp = K xi
 MODE_ROBUST = 1.0  # v_perp = (27)

@@ -145,6 +145,12 @@ class ReferenceFollower:
             flags |= L.F_CENTRE
 
         M, bias, A, dls = model_terms(q, qd, self.P)
+        if g[L.G_SCREW_ON] != 0.0:  # the drives' thread friction (power_screw), load L = G(q)
+            Gq = model_terms(q, np.zeros(4), self.P)[1]  # at q' = 0, C~ q' + G = G
+            s = np.tanh(qd / g[L.G_SCREW_VSCALE])
+            rf, lf = g[L.G_SCREW_RAISE : L.G_SCREW_RAISE + 4], g[L.G_SCREW_LOWER : L.G_SCREW_LOWER + 4]
+            f = np.where(s * Gq > 0.0, rf, lf)
+            bias = bias + s * np.abs(Gq) * f
         alpha = Jphi @ np.linalg.solve(M, -bias) + dJphi_qd  # (22)
         beta = Jphi @ np.linalg.solve(M, A)
         try:

@@ -51,6 +51,10 @@ from cpmctl.control.layout import (
     G_AUTH_FLOOR,
     G_CENTRE_TOL,
     G_MARGIN_FLOOR,
+    G_SCREW_LOWER,
+    G_SCREW_ON,
+    G_SCREW_RAISE,
+    G_SCREW_VSCALE,
     G_VLIM,
     S_ARC,
     S_PI_PREV,
@@ -86,6 +90,7 @@ from cpmctl.control.linalg import copy_matrix_k, lu_factor_k, lu_inverse_k, lu_s
 from cpmctl.control.outer import integrate_tangential_k, speed_error_k, tangential_pi_k, transversal_k
 from cpmctl.model.dynamics import combined_model_k
 from cpmctl.model.kinematics import output_jacobian_dot_qd_k, output_jacobian_k, wrist_output_k
+from cpmctl.model.power_screw import add_screw_friction_k
 from cpmctl.paths.kernels import path_eval_k
 from cpmctl.paths.layout import INFO_DISTANCE, INFO_PERIOD, INFO_REGULARITY, PATH_OK, PATH_UNKNOWN_KIND
 
@@ -166,8 +171,9 @@ def unwrap_arc_k(pi_raw, period, state, started_idx, arc_idx, prev_idx):
 
 
 @njit(cache=True)
-def decoupling_k(q, qd, P, work):
+def decoupling_k(q, qd, P, gains, work):
     """M, C~q'+G, A of (15) and alpha, beta, beta^-1 of (22) into work; returns rcond_1(beta).
+    With gains[G_SCREW_ON], C~q'+G also carries the drives' thread friction tau_f (power_screw).
 
     Leaves the LU factors of beta in work[W_LU], work[W_PIV]. Returns 0.0 when M or beta is
     singular to working precision.
@@ -177,6 +183,9 @@ def decoupling_k(q, qd, P, work):
     A = m4(work, W_A)
     act = work[W_ACT : W_ACT + 9].reshape((3, 3))
     combined_model_k(q, qd, P, M, bias, A, work[W_DD : W_DD + 64].reshape((4, 4, 4)), work[W_G : W_G + 4], act)
+    if gains[G_SCREW_ON] != 0.0:  # load L = G(q), left in work[W_G] by combined_model_k
+        add_screw_friction_k(qd, work[W_G : W_G + 4], gains[G_SCREW_RAISE : G_SCREW_RAISE + 4],
+                             gains[G_SCREW_LOWER : G_SCREW_LOWER + 4], gains[G_SCREW_VSCALE], bias)
     lu = m4(work, W_LU)
     piv = work[W_PIV : W_PIV + 4]
     rhs = work[W_RHS : W_RHS + 4]
@@ -290,7 +299,7 @@ def path_follow_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work,
     if status != PATH_OK or info[INFO_REGULARITY] < gains[G_CENTRE_TOL]:
         flags |= F_CENTRE
 
-    margin = decoupling_k(q, qd, P, work)
+    margin = decoupling_k(q, qd, P, gains, work)
     diag_out[D_MARGIN] = margin
     auth = math.inf
     for k in range(3):

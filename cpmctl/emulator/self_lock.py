@@ -46,23 +46,10 @@ With phi = 0 every cap is zero and the plant is the frictionless transmission of
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
 
 from cpmctl.emulator import plant_layout as X
-
-
-def efficiencies(lead_angle: float, friction_angle: float) -> tuple[float, float]:
-    """(eta_fwd, eta_back) of a screw or worm with these angles [rad] (formulas above)."""
-    t = math.tan(lead_angle)
-    return t / math.tan(lead_angle + friction_angle), math.tan(lead_angle - friction_angle) / t
-
-
-def capacity_factors(lead_angle: float, friction_angle: float) -> tuple[float, float]:
-    """(raise, lower): the holding capacity per unit load torque when the slip raises / lowers."""
-    eta_fwd, eta_back = efficiencies(lead_angle, friction_angle)
-    return 1.0 / eta_fwd - 1.0, 1.0 - eta_back
+from cpmctl.model.power_screw import capacity_factors, efficiencies  # noqa: F401  (re-exported)
 
 
 @njit(cache=True)
