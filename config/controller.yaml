@@ -41,35 +41,60 @@ controllers:
       - [0.0, 0.0, 0.0, 0.0, -450.0, -45.0]
     # Robust terms of (27): v_perp = (K + K0) xi + K1 xi/||xi|| (||xi|| >= mu),
     # (K + K0) xi + (K1/mu^2) ||xi|| xi (||xi|| < mu); K2 = K1/mu^2 by construction.
-    # K0 stiffens the radial and plane channels: K + K0 gives lam'' = -2000 lam - 65 lam', poles
-    # -32.5 +- 30.7j (|s| = 44.7 rad/s, damping 0.73); the pitch channel keeps lam'' = -900 lam -
-    # 45 lam', poles -22.5 +- 19.8j (damping 0.75). The plant's unmodelled disturbance is a
-    # velocity-proportional one (motor B/K ratios that differ between joints, +-40 %) plus
-    # Coulomb/Stribeck friction; its error scales as 1/stiffness, but a stiffer linear part
-    # saturates the 24 V supply at cm/rad-scale errors, and its rate gain multiplies the velocity
-    # estimate's quantisation noise (2 mm/s per count, 50 Hz filter), which sets most of the chatter.
-    # K1 pushes the radial and plane errors back with up to 30 and 20 m/s^2; pitch has no K1 term
-    # (a switching pitch term turned joint friction into stick-slip). ||xi|| still includes the
-    # pitch rate lam3', the noisiest state (median ||xi|| ~ 0.005 on the default plant). mu = 0.007
-    # sits just above that floor: secant gains K1/mu ~ 4300 (radial) and 2900 (plane) 1/s^2 at
-    # ||xi|| = mu (the first design had mu = 0.002, K1/mu = 1e4, and switched on noise).
+    # Uncertainty bound (Lyapunov redesign, Sec. IV: the robust term must dominate it). Besides the
+    # velocity-proportional error (motor B/K ratios +-40 %) and Coulomb/Stribeck joint friction, the
+    # CPM's drives self-lock: a nut adds |G_i| (1/eta_fwd - 1) = 1.29 |G_i| when the motion raises the
+    # load and |G_i| (1 - eta_back) = 1.22 |G_i| when it lowers it (power screw, lambda 9.0 deg, phi
+    # 11 deg; worm 1.9x, but the waist carries no gravity). Through J M^-1 along the paper's circles
+    # that is up to 1.5 m/s^2 radial (Fig. 3), 1.7 m/s^2 plane (Fig. 4), 1.6 m/s^2 along the path and
+    # 3.4 rad/s^2 in pitch; it flips sign with each joint's velocity and, while a joint sticks, is
+    # anywhere within +-cap. K1 (30, 20) already exceeds that bound; what limits the error is the
+    # boundary layer: inside it the term is a gain K1 ||xi||/mu^2 <= K1/mu, and the error is about
+    # rho / (k + K1/mu) ~ 1.5 / (2000 + 3000) = 0.3 mm, the 0.50 mm peaks measured. mu cannot go
+    # below the noise floor of ||xi|| (~0.005, the pitch rate), K1/mu above ~5e3 (switching on noise)
+    # nor |s| of K + K0 above 50 rad/s (velocity filter, 24 V): gains alone reach 0.43 mm (measured).
+    # So the known part goes into the model (screw_friction below: a physical, documented term) and
+    # the robust term keeps the rest: the stick band at reversals and the model's G error, which the
+    # nut amplifies 2.3x. With it the gains are stiffened to those limits:
+    # K + K0, radial and plane: lam'' = -2400 lam - 71 lam', poles -35.5 +- 33.4j (|s| = 49 rad/s,
+    # damping 0.72); pitch: lam'' = -2000 lam - 65 lam', poles -32.5 +- 30.7j (damping 0.73), which
+    # halves the pitch error the nut's 3.4 rad/s^2 leaves (0.23 -> 0.11 deg). K1 pushes the radial
+    # and plane errors back with up to 34 m/s^2 each (> 1.7, the bound above, 20x); pitch has no K1
+    # term (a switching pitch term turned joint friction into stick-slip). mu = 0.007 sits just above
+    # the ||xi|| noise floor: secant gain K1/mu = 4860 1/s^2 at ||xi|| = mu (the first design had
+    # mu = 0.002, K1/mu = 1e4, and switched on noise).
     robust:
       K0:
-        - [-1550.0, -20.0, 0.0, 0.0, 0.0, 0.0]
-        - [0.0, 0.0, -1550.0, -20.0, 0.0, 0.0]
-        - [0.0, 0.0, 0.0, 0.0, -450.0, 0.0]
+        - [-1950.0, -26.0, 0.0, 0.0, 0.0, 0.0]
+        - [0.0, 0.0, -1950.0, -26.0, 0.0, 0.0]
+        - [0.0, 0.0, 0.0, 0.0, -1550.0, -20.0]
       K1:
-        - [-30.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        - [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]
+        - [-34.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        - [0.0, 0.0, -34.0, 0.0, 0.0, 0.0]
         - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       mu: 0.007
-  # Tangential PI (24) on the arc speed eta_2^2: speed-error poles s^2 + 80 s + 1600 (-40, -40).
-  # The integral carries the unmodelled along-path drag (motor damping, friction), several m/s^2.
+  # Tangential PI (24) on the arc speed eta_2^2: speed-error poles s^2 + 120 s + 3600 (-60, -60),
+  # still 5x below the 50 Hz (314 rad/s) velocity filter. The integral carries the unmodelled
+  # along-path drag (motor damping, friction, the nut's uncompensated stick band), several m/s^2;
+  # the faster poles (were -40, -40) halve the speed error the nut's reversals leave.
   tangential:
-    Kp: 80.0             # 1/s
-    Ki: 1600.0           # 1/s^2
+    Kp: 120.0            # 1/s
+    Ki: 3600.0           # 1/s^2
     integral_limit: 20.0 # m/s^2, clamp on |Ki * integral|
     speed_ref: 0.1       # m/s, default eta_2^2ref (a run may override it)
+  # The drives' thread friction as a known term of the TFL law's model (cpmctl/model/power_screw.py,
+  # docs/screw-friction-model.md): tau_f,i = sgn(q_i') |G_i| (1/eta_fwd - 1) raising, (1 - eta_back)
+  # lowering, added to C~ q' + G of (15). Nominal drives of the CPM: 4 mm lead on 8 mm mean diameter
+  # (lambda = atan(lead / (pi d_m)) = 0.1578 rad), ACME bronze nut mu = 0.19 (phi = atan(0.19 /
+  # cos 14.5 deg) = 0.192 rad); 100:1 single-start worm lambda = 0.0524, mu = 0.1 (phi = 0.0995).
+  # sgn(q') ~ tanh(q'/v_s), v_s = 0.005 rad/s (0.3 mm/s of extension at l' = 0.06 m/rad, a sixth of
+  # the 2 mm/s one-count step of the velocity estimate); a joint that sticks reads q' = 0 and gets no
+  # term (the lock holds it). Both Fig. 3 runs use it (one model). enabled: false = the ideal (15).
+  screw_friction:
+    enabled: true
+    lead_angle: [0.0524, 0.1578, 0.1578, 0.1578]       # rad, [waist worm, shoulder, elbow, wrist]
+    friction_angle: [0.0995, 0.192, 0.192, 0.192]      # rad
+    velocity_scale: 0.005                              # rad/s
   # Independent-joint PID trajectory tracking (baseline, Sec. V), joints waist, shoulder, elbow, wrist.
   pid:
     Kp: [200.0, 1200.0, 940.0, 680.0]      # V/rad

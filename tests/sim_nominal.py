@@ -163,3 +163,13 @@ def simulate_measured(plant: Plant, ctl, q0, qd0, t_end: float, model_P: np.ndar
         q = q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
         qd = qd + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
     return out
+
+
+def ideal_transmission(control):
+    """``control`` with the law's screw-friction term off: this simulator's plant is the ideal (15),
+    and a test that makes the plant exactly the controller's model needs the model ideal too."""
+    import dataclasses
+
+    c = control.controllers
+    return dataclasses.replace(control, controllers=dataclasses.replace(
+        c, screw_friction=dataclasses.replace(c.screw_friction, enabled=False)))

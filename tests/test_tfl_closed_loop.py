@@ -7,9 +7,11 @@ A_perp + B_perp K, independently of the controller code.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
-from sim_nominal import Plant, simulate
+from sim_nominal import Plant, ideal_transmission, simulate
 
 from cpmctl.control import layout as L
 from cpmctl.control.gains import closed_loop_matrix
@@ -23,7 +25,8 @@ DT = 1e-3
 def control(repo):
     from cpmctl.config.control import load_control
 
-    return load_control(str(repo / "config" / "controller.yaml"))
+    # these plants are the ideal (15): the law's model must be too (screw-friction term off)
+    return ideal_transmission(load_control(str(repo / "config" / "controller.yaml")))
 
 
 def off_path_start(control, path, arc, dr, dn, dpsi):
@@ -42,7 +45,12 @@ def off_path_start(control, path, arc, dr, dn, dpsi):
 def test_off_path_start_converges_at_the_rate_of_the_closed_loop_poles(control, path_name):
     path = control.path(path_name)
     K = np.array(control.controllers.transversal.K)
-    ctl = PathFollower(control.model.P, path, control.tfl_gains("state_feedback"))
+    # a tangential Kp of 80 1/s: the shipped 120 kicks the arm from rest with Kp speed_ref = 12 m/s^2,
+    # which saturates 24 V at the start; this test is about K's poles, which the kick does not touch
+    c = control.controllers
+    soft = dataclasses.replace(control, controllers=dataclasses.replace(
+        c, tangential=dataclasses.replace(c.tangential, Kp=80.0, Ki=1600.0)))
+    ctl = PathFollower(control.model.P, path, soft.tfl_gains("state_feedback"))
     q0 = off_path_start(control, path, 0.02, 0.01, 0.005, 0.05)
     run = simulate(Plant(control.model.P), ctl, q0, np.zeros(4), 3.0, DT, continuous=True)
     assert not np.any(run.flags), "the test start must not saturate or hit a singularity"

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sim_nominal import Plant
+from sim_nominal import Plant, ideal_transmission
 
 from cpmctl.control import layout as L
 from cpmctl.control.reference import ReferenceFollower
@@ -88,10 +88,12 @@ def test_feedback_transformation_linearises_the_model(control):
     by finite differences of phi along q(t) = q + q' t + q'' t^2 / 2 with q'' from (15)."""
     path = control.path("paper-fig3")
     P = control.model.P
-    ctl = PathFollower(P, path, control.tfl_gains("robust"))
+    # the plant is the ideal (15), so the law's screw-friction term is off (its own test:
+    # test_screw_friction_model.py, u moves by exactly A^-1 tau_f)
+    ctl = PathFollower(P, path, ideal_transmission(control).tfl_gains("robust"))
     plant = Plant(P)
     checked = 0
-    for q, qd in random_states(control, path, 30, seed=7):
+    for q, qd in random_states(control, path, 400, seed=7):  # most saturate 24 V at K + K0, Kp 120
         flags = ctl.step(q, qd, 0.0)
         if flags & L.F_SATURATED:
             continue  # clipped u no longer realises v

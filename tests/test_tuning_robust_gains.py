@@ -1,5 +1,6 @@
-"""The tuned robust outer loop (issue 7): the shipped gains are the documented design, and the
-hardest plant of the seed-0 robustness sweep stays within the sweep's 3 mm bound."""
+"""The tuned robust outer loop (issues 7, 10): the shipped gains are the documented design, the law's
+model carries the CPM's nominal screw friction, and the hardest plant of the seed-0 robustness
+sweep (self-locking drives, the default scenario) stays within the sweep's 3 mm bound."""
 
 from __future__ import annotations
 
@@ -34,8 +35,8 @@ def test_gains_are_the_documented_design(control):
     mask = np.kron(np.eye(3), np.ones((1, 2))).astype(bool)
     for M in (K, K0, K1):
         assert np.all(M[~mask] == 0.0)
-    # K + K0: radial and plane lam'' = -2000 lam - 65 lam' (damping 0.73); pitch -900, -45 (0.75)
-    for i, (k, c) in enumerate([(2000.0, 65.0), (2000.0, 65.0), (900.0, 45.0)]):
+    # K + K0: radial and plane lam'' = -2400 lam - 71 lam' (damping 0.72); pitch -2000, -65 (0.73)
+    for i, (k, c) in enumerate([(2400.0, 71.0), (2400.0, 71.0), (2000.0, 65.0)]):
         stiff, rate = channel(K + K0, i)
         assert (stiff, rate) == (k, c)
         assert 0.7 <= rate / (2.0 * np.sqrt(stiff)) <= 0.8  # well damped: small approach overshoot
@@ -43,10 +44,25 @@ def test_gains_are_the_documented_design(control):
     assert np.all(poles.real < -20.0) and np.all(np.abs(poles) < 50.0)  # below the 50 Hz velocity filter
     # the switching term acts on the radial and plane errors only; its boundary layer is above the
     # noise floor of ||xi|| (~0.005) and its secant gain K1/mu stays well below the first design's 1e4
-    assert [channel(K1, i)[0] for i in range(3)] == [30.0, 20.0, 0.0]
+    assert [channel(K1, i)[0] for i in range(3)] == [34.0, 34.0, 0.0]
     assert np.all(K1[:, 1::2] == 0.0)
     assert mu == pytest.approx(0.007)
     assert np.abs(K1).max() / mu < 5e3
+
+
+def test_law_model_carries_the_cpms_nominal_screw_friction(control, repo):
+    """The screws' lead angle is the model's lead (cpm.yaml lead_rho: lead = 2 pi / rho) on an 8 mm
+    mean diameter; the nut's friction angle is an ACME bronze nut's, atan(0.19 / cos 14.5 deg)."""
+    import math
+
+    from cpmctl.config import load_robot
+
+    sf = control.controllers.screw_friction
+    assert sf.enabled
+    rho = load_robot(str(repo / "config" / "cpm.yaml")).motors.shoulder.lead_rho
+    assert sf.lead_angle[1:] == pytest.approx([math.atan(2 * math.pi / rho / (math.pi * 0.008))] * 3, abs=1e-4)
+    assert sf.friction_angle[1:] == pytest.approx([math.atan(0.19 / math.cos(math.radians(14.5)))] * 3, abs=2e-3)
+    assert sf.velocity_scale <= 0.01  # below the ~0.2 rad/s joint speeds of the paper's 0.1 m/s circles
 
 
 @pytest.mark.slow
