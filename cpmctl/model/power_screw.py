@@ -17,7 +17,7 @@ the load torque L_i adds
 
 to the torque the motor must supply: M q'' + C~ q' + G + tau_f = A u. The controller's term
 (:func:`add_screw_friction_k`) takes L = G(q), the gravity load (the Coriolis part of the load
-is below 1e-3 of it at the paper's 0.1 m/s), and sgn regularised as tanh(q'/v_s).
+is ~0.2 % of it at the paper's 0.1 m/s), and sgn regularised as tanh(q'/v_s).
 """
 
 from __future__ import annotations
