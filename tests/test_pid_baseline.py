@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from sim_nominal import Plant, simulate
+from sim_nominal import Plant, ideal_transmission, simulate
 
 from cpmctl.control import layout as L
 from cpmctl.control.runner import PathFollower, PidTracker
@@ -21,7 +21,8 @@ DT = 1e-3
 def control(repo):
     from cpmctl.config.control import load_control
 
-    return load_control(str(repo / "config" / "controller.yaml"))
+    # these plants are the ideal (15): the law's model must be too (screw-friction term off)
+    return ideal_transmission(load_control(str(repo / "config" / "controller.yaml")))
 
 
 def ik(control, y, sign=None):
