@@ -56,7 +56,7 @@ controllers:
     # So the known part goes into the model (screw_friction below: a physical, documented term) and
     # the robust term keeps the rest: the stick band at reversals and the model's G error, which the
     # nut amplifies 2.3x. With it the gains are stiffened to those limits:
-    # K + K0, radial and plane: lam'' = -2400 lam - 71 lam', poles -35.5 +- 33.4j (|s| = 49 rad/s,
+    # K + K0, radial and plane: lam'' = -2400 lam - 71 lam', poles -35.5 +- 33.8j (|s| = 49 rad/s,
     # damping 0.72); pitch: lam'' = -2000 lam - 65 lam', poles -32.5 +- 30.7j (damping 0.73), which
     # halves the pitch error the nut's 3.4 rad/s^2 leaves (0.23 -> 0.11 deg). K1 pushes the radial
     # and plane errors back with up to 34 m/s^2 each (> 1.7, the bound above, 20x); pitch has no K1
