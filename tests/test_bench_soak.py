@@ -53,8 +53,6 @@ def test_cpu_seconds_reads_this_process_like_the_kernel_counts_it():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="fails until the fault-policy (idle ENCODER_STALE), emulator-clock and approach "
-                          "branches of issue 10 are merged; the integrator removes this marker then", strict=False)
 def test_a_short_session_on_the_shipped_configs_ends_without_a_fault():
     result = run_soak(runs=1, timeline=SHORT_TIMELINE)
     run = result["soak_runs"][0]

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 from test_runtime_controller import Q0, FirmwareDouble, make, reading_of, run
 
-from cpmctl.config.runtime import RuntimeSections
+from cpmctl.config.runtime import RuntimeSections, SafetyConfig
 from cpmctl.runtime import sdnotify
 from cpmctl.runtime.controller import Controller, _Pending
 from cpmctl.runtime.daemon import Daemon
+from cpmctl.runtime.loop import LoopTiming
 from cpmctl.runtime.modes import Mode
 from firmware_protocol import CommandCode
 from firmware_protocol.messages import VoltageCommand
@@ -106,25 +107,23 @@ class FakeServer:
         return self.ok
 
 
-class FakeTiming:
-    def __init__(self):
-        self.deadline_ns = 0
-        self.consecutive_misses = 0
-
-
 class FakeLoop:
     period = 1e-3
+    spin_ns = 950_000  # the shipped loop.spin_us
 
 
 def lockstep_daemon(control):
     """A Daemon whose loop body runs in lock-step on the firmware double (no process, no socket)."""
     fw = FirmwareDouble(reading_of(control.model, Q0))
     fw.open()
-    rt = RuntimeSections()
+    # stall and following error relaxed: the double's arm never moves, so driving it is a stall by
+    # construction (tests/test_motion_faults.py tests those checks)
+    rt = RuntimeSections(safety=SafetyConfig(stall_time=30.0, following_error_min=10.0))
     ctl = Controller(control, rt, fw)
     ctl.handshake(sleep=lambda s: None)
     d = Daemon("unused.yaml")
     d.ctl, d.rt, d.loop, d.server = ctl, rt, FakeLoop(), FakeServer()
+    d._idle_spin_ns = int(rt.loop.idle_spin_us * 1e3)  # what Daemon's set-up derives from the config
     d.notifier = FakeNotifier()
     d.pinger = sdnotify.WatchdogPinger(d.notifier, 0.4)  # a ping due every 0.2 s
     return d, fw
@@ -145,7 +144,7 @@ def test_watchdog_is_fed_only_while_the_command_path_lives_and_its_death_stops_t
     heartbeat, the daemon makes a controlled stop (PATH -> STOPPING -> HOLD), then 0 V + DISABLE,
     and the loop ends with exit code 1."""
     d, fw = lockstep_daemon(control)
-    tm = FakeTiming()
+    tm = LoopTiming()
     assert d.ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "robust"})["ok"]
     assert body_cycles(d, fw, tm, 500)
     assert d.ctl.modes.mode == Mode.PATH and d.notifier.pings >= 2
@@ -165,6 +164,6 @@ def test_watchdog_is_fed_only_while_the_command_path_lives_and_its_death_stops_t
 
 def test_a_live_command_path_keeps_the_watchdog_fed(control):
     d, fw = lockstep_daemon(control)
-    tm = FakeTiming()
+    tm = LoopTiming()
     assert body_cycles(d, fw, tm, 1000)
     assert d.notifier.pings >= 4 and d.pinger.withheld == 0 and d.exit_code == 0

@@ -13,6 +13,7 @@ import pytest
 from cpmctl import cli
 from cpmctl.cli import children, client_cmd, demo_cmd, demo_view
 from cpmctl.config.controller import load_controller
+from cpmctl.errors import CommandError
 from cpmctl.runtime.commands import CONTROLLERS
 
 
@@ -94,8 +95,15 @@ def test_defaults_come_from_the_shipped_config():
 
 def test_shipped_config_names_a_missing_file(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(Exception, match="config/nothing.yaml"):
+    with pytest.raises(CommandError, match="no shipped config named 'nothing.yaml'"):
         demo_cmd.shipped_config("nothing.yaml")
+
+
+def test_outside_a_checkout_the_demo_takes_the_packaged_configs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no ./config here
+    path = demo_cmd.shipped_config("controller.yaml")
+    assert path.is_file() and path.parent.name == "shipped"
+    assert load_controller(str(path)).paths  # a whole, loadable config
 
 
 # --- the view -------------------------------------------------------------------------------------

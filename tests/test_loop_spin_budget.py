@@ -92,8 +92,10 @@ def test_the_controller_drives_the_motors_only_in_active_modes_and_a_holding_fau
     assert ctl.request({"cmd": "estop"})["ok"]
     run(ctl, fw, 1)
     assert ctl.modes.mode == Mode.DISABLED and not ctl.drives_motors
-    fw.silent = True  # the cable is cut: ENCODER_STALE, an immediate fault, 0 V at once
-    run(ctl, fw, 10)
+    assert ctl.request({"cmd": "hold"})["ok"]
+    run(ctl, fw, 3)
+    fw.silent = True  # the cable is cut while holding: ENCODER_STALE, an immediate fault, 0 V at once
+    run(ctl, fw, 40)  # > safety.stale_timeout (20 ms)
     assert ctl.modes.mode == Mode.FAULT and ctl.fault_zeroed and not ctl.drives_motors
 
 
