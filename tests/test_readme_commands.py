@@ -75,8 +75,8 @@ def test_readme_commands_run_from_a_fresh_directory(tmp_path):
             assert "Traceback" not in r.stderr and "no such file" not in r.stderr.lower(), (cmd, r.stderr)
             if r.returncode == 1:
                 assert r.stderr.startswith("cpmctl: error: ") and "socket" not in r.stderr, (cmd, r.stderr)
-        assert sorted(p.name for p in (work / "config").iterdir()) == [
-            "controller.yaml", "cpm.yaml", "emulator-nominal.yaml", "emulator.yaml"]
+        assert sorted(p.name for p in (work / "config").iterdir()) == sorted(
+            p.name for p in (Path(__file__).parents[1] / "config").glob("*.yaml"))  # every shipped file
     finally:
         for p in reversed(background):
             if p.poll() is None:
