@@ -28,9 +28,7 @@ Files (either or both):
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime as dt
-import fcntl
 import importlib.util
 import os
 import select
@@ -44,6 +42,7 @@ import numpy as np
 
 from cpmctl.errors import CpmError
 from cpmctl.runtime import record as rec
+from cpmctl.runtime.writer_process import become_background, read_available, report_status, spawn_writer, stop_writer
 
 FORMATS = ("csv", "mcap")
 POLL_PERIOD = 0.05  # s, the writer process takes what is queued this often
@@ -139,46 +138,19 @@ class TelemetryWriter:
                     p.parent.mkdir(parents=True, exist_ok=True)
                 except OSError as err:
                     raise TelemetryError(f"telemetry: cannot create {p.parent}: {err.strerror or err}") from None
-        r, w = os.pipe()
-        sr, sw = os.pipe()
-        self.capacity_records = _size_pipe(w, self.queue_size * rec.REC_BYTES) // rec.REC_BYTES
-        args = [
-            sys.executable,
-            "-c",
-            "from cpmctl.runtime.telemetry import writer_main; raise SystemExit(writer_main())",
-            "--fd",
-            str(r),
-            "--status-fd",
-            str(sw),
-            "--epoch-offset",
-            repr(self.epoch_offset_s),
-            "--topic",
-            self.topic,
-            "--max-bytes",
-            str(self.max_file_bytes),
-        ]
+        args = ["--epoch-offset", repr(self.epoch_offset_s), "--topic", self.topic,
+                "--max-bytes", str(self.max_file_bytes)]
         if self.csv_path is not None:
             args += ["--csv", str(self.csv_path)]
         if self.mcap_path is not None:
             args += ["--mcap", str(self.mcap_path)]
             if self.config_path is not None:
                 args += ["--config", self.config_path]
-        try:
-            self._proc = subprocess.Popen(args, pass_fds=(r, sw), stdin=subprocess.DEVNULL, close_fds=True)
-        except OSError as err:
-            for fd in (r, w, sr, sw):
-                os.close(fd)
-            raise TelemetryError(f"telemetry: cannot start the writer process: {err.strerror or err}") from None
-        os.close(r)
-        os.close(sw)
-        reply = _read_status(sr, timeout)
-        os.close(sr)
-        if reply != "ok":
-            os.close(w)
-            self._proc.wait(timeout=5.0)
-            self.exit_code = self._proc.returncode
-            self._proc = None
-            raise TelemetryError(f"telemetry: writer failed to start: {reply or 'no answer'}")
+        self._proc, w, capacity = spawn_writer(
+            "from cpmctl.runtime.telemetry import writer_main; raise SystemExit(writer_main())", args,
+            self.queue_size * rec.REC_BYTES, TelemetryError, "telemetry", "telemetry: writer failed to start",
+            timeout)
+        self.capacity_records = capacity // rec.REC_BYTES
         if not self.lossless:
             os.set_blocking(w, False)
         self._fd = w
@@ -190,11 +162,7 @@ class TelemetryWriter:
             os.close(self._fd)
             self._fd = None
         if self._proc is not None:
-            try:
-                self.exit_code = self._proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self.exit_code = self._proc.wait()
+            self.exit_code = stop_writer(self._proc, timeout)
             self._proc = None
         return self.exit_code
 
@@ -243,44 +211,6 @@ class TelemetryWriter:
             "csv": None if self.csv_path is None else str(self.csv_path),
             "mcap": None if self.mcap_path is None else str(self.mcap_path),
         }
-
-
-def _size_pipe(fd: int, nbytes: int) -> int:
-    """Grow the pipe's buffer to nbytes (as far as /proc/sys/fs/pipe-max-size lets us)."""
-    setsz = getattr(fcntl, "F_SETPIPE_SZ", 1031)
-    getsz = getattr(fcntl, "F_GETPIPE_SZ", 1032)
-    for size in (nbytes, _pipe_max()):
-        with contextlib.suppress(OSError):
-            fcntl.fcntl(fd, setsz, max(size, 4096))
-            break
-    try:
-        return fcntl.fcntl(fd, getsz)
-    except OSError:
-        return 65536
-
-
-def _pipe_max() -> int:
-    try:
-        return int(Path("/proc/sys/fs/pipe-max-size").read_text())
-    except (OSError, ValueError):
-        return 1 << 20
-
-
-def _read_status(fd: int, timeout: float) -> str:
-    deadline = time.monotonic() + timeout
-    data = b""
-    while b"\n" not in data:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            break
-        ready, _, _ = select.select([fd], [], [], left)
-        if not ready:
-            break
-        chunk = os.read(fd, 4096)
-        if not chunk:
-            break
-        data += chunk
-    return data.decode(errors="replace").strip()
 
 
 # --- the writer process ------------------------------------------------------------------------------
@@ -380,14 +310,13 @@ def writer_main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the daemon, which closes the pipe
     signal.signal(signal.SIGTERM, _on_sigterm)
-    _become_background()
+    become_background()
     try:
         sinks = _Sinks(a.csv, a.mcap, a.epoch_offset, a.topic, a.config, a.max_bytes)
     except (OSError, ImportError, CpmError) as err:
-        os.write(a.status_fd, f"cannot open output: {err}\n".encode())
+        report_status(a.status_fd, f"cannot open output: {err}")
         return 2
-    os.write(a.status_fd, b"ok\n")
-    os.close(a.status_fd)
+    report_status(a.status_fd)
     # Poll at POLL_PERIOD instead of blocking in read(): a blocked reader would be woken by every
     # record (1000 context switches a second, each one a chance to delay the loop on a small
     # machine); polling takes them in batches. The pipe holds seconds of records.
@@ -399,15 +328,7 @@ def writer_main(argv: list[str] | None = None) -> int:
     try:
         while not eof:
             time.sleep(POLL_PERIOD)
-            while True:
-                try:
-                    chunk = os.read(a.fd, 1 << 16)
-                except BlockingIOError:
-                    break
-                if not chunk:
-                    eof = True
-                    break
-                buf += chunk
+            eof = read_available(a.fd, buf)
             n = len(buf) // rec.REC_BYTES
             if n:
                 rows = np.frombuffer(bytes(buf[: n * rec.REC_BYTES]), dtype=np.float64).reshape(n, rec.REC_LEN)
@@ -425,13 +346,3 @@ def writer_main(argv: list[str] | None = None) -> int:
     finally:
         sinks.close()
     return code
-
-
-def _become_background() -> None:
-    """Normal scheduling on every CPU at a lower priority, whatever the parent thread had."""
-    with contextlib.suppress(OSError, AttributeError):
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    with contextlib.suppress(OSError, AttributeError):
-        os.sched_setaffinity(0, range(os.cpu_count() or 1))
-    with contextlib.suppress(OSError):
-        os.nice(10)

@@ -19,11 +19,11 @@ import os
 import signal
 import struct
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 from cpmctl.errors import CommandError, TransportError
+from cpmctl.runtime.writer_process import read_available, report_status, spawn_writer, stop_writer
 
 # t [s, monotonic], CAN id, data length, 1 = sent by us, data (8 bytes, zero padded)
 _REC = struct.Struct("<dIBB8s2x")
@@ -65,30 +65,10 @@ class CanLogWriter:
         self.exit_code: int | None = None
 
     def start(self, timeout: float = 30.0) -> CanLogWriter:
-        from cpmctl.runtime.telemetry import _read_status, _size_pipe
-
-        r, w = os.pipe()
-        sr, sw = os.pipe()
-        _size_pipe(w, 1 << 20)
-        args = [sys.executable, "-c",
-                "from cpmctl.transport.can_log import writer_main; raise SystemExit(writer_main())",
-                "--fd", str(r), "--status-fd", str(sw), "--out", str(self.path), "--channel", self.channel,
-                "--epoch-offset", repr(self.epoch_offset_s)]
-        try:
-            self._proc = subprocess.Popen(args, pass_fds=(r, sw), stdin=subprocess.DEVNULL, close_fds=True)
-        except OSError as err:
-            for fd in (r, w, sr, sw):
-                os.close(fd)
-            raise CanLogError(f"--can-log: cannot start the writer process: {err.strerror or err}") from None
-        os.close(r)
-        os.close(sw)
-        reply = _read_status(sr, timeout)
-        os.close(sr)
-        if reply != "ok":
-            os.close(w)
-            self._proc.wait(timeout=5.0)
-            self._proc = None
-            raise CanLogError(f"--can-log {self.path}: {reply or 'the writer did not start'}")
+        args = ["--out", str(self.path), "--channel", self.channel, "--epoch-offset", repr(self.epoch_offset_s)]
+        self._proc, w, _ = spawn_writer(
+            "from cpmctl.transport.can_log import writer_main; raise SystemExit(writer_main())", args,
+            1 << 20, CanLogError, "--can-log", f"--can-log {self.path}", timeout)
         os.set_blocking(w, False)
         self._fd = w
         return self
@@ -132,11 +112,7 @@ class CanLogWriter:
             os.close(self._fd)
             self._fd = None
         if self._proc is not None:
-            try:
-                self.exit_code = self._proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self.exit_code = self._proc.wait()
+            self.exit_code = stop_writer(self._proc, timeout)
             self._proc = None
         return self.exit_code
 
@@ -161,25 +137,16 @@ def writer_main(argv: list[str] | None = None) -> int:
 
         logger = can.Logger(a.out)
     except Exception as err:  # noqa: BLE001 - python-can raises ValueError, OSError, ImportError
-        os.write(a.status_fd, f"cannot open: {err}\n".encode())
+        report_status(a.status_fd, f"cannot open: {err}")
         return 2
-    os.write(a.status_fd, b"ok\n")
-    os.close(a.status_fd)
+    report_status(a.status_fd)
     os.set_blocking(a.fd, False)
     buf = bytearray()
     eof = False
     try:
         while not eof:
             time.sleep(POLL_PERIOD)
-            while True:
-                try:
-                    chunk = os.read(a.fd, 1 << 16)
-                except BlockingIOError:
-                    break
-                if not chunk:
-                    eof = True
-                    break
-                buf += chunk
+            eof = read_available(a.fd, buf)
             n = len(buf) // REC_BYTES
             for i in range(n):
                 t, can_id, dlc, sent, data = _REC.unpack_from(buf, i * REC_BYTES)
