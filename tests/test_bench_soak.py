@@ -102,3 +102,15 @@ def test_the_medians_and_goals_are_taken_over_the_runs(monkeypatch):
     goals = out["soak_goals"]
     assert goals["faults"]["met"] and goals["transversal_max_mm"]["met"] and goals["period_error_us_p99"]["met"]
     assert goals["exec_us_p99"] == {"goal": 250.0, "median": 200.0, "met": True}
+
+
+def test_the_benchmarks_refuse_a_bad_transport_or_run_count_before_starting_anything():
+    from cpmctl.bench.realtime import run_realtime
+    from cpmctl.bench.topology import median_of
+
+    for run in (run_soak, run_realtime):
+        with pytest.raises(ValueError, match="transport must be serial or slcan, got 'virtual'"):
+            run(transport="virtual")
+        with pytest.raises(ValueError, match="runs must be >= 1, got 0"):
+            run(runs=0)
+    assert median_of([3.0, None, 1.0, 2.0]) == 2.0 and median_of([None]) is None  # a run without the figure

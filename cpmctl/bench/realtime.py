@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import contextlib
 import os
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 from cpmctl.bench.cycle import DEFAULT_CONTROLLER, DEFAULT_EMULATOR, PATH_NAME, BenchUnavailable, _log
-from cpmctl.bench.topology import Topology
+from cpmctl.bench.topology import Topology, check_transport, median_of
 
 
 def run_realtime(
@@ -44,10 +43,7 @@ def run_realtime(
     ready_timeout: float = 180.0,
 ) -> dict:
     """``runs`` real-time runs of ``seconds``; medians, every run, the profile and the host floor."""
-    if transport not in ("serial", "slcan"):
-        raise ValueError(f"transport must be serial or slcan, got {transport!r}")
-    if runs < 1:
-        raise ValueError(f"runs must be >= 1, got {runs}")
+    check_transport(transport, runs)
     ctl_src = str(controller_config or DEFAULT_CONTROLLER)
     emu_path = str(emulator_config or DEFAULT_EMULATOR)
     results = []
@@ -63,8 +59,7 @@ def run_realtime(
     floor = measure_host_floor(floor_seconds, loop_cfg["rate_hz"], loop_cfg["spin_us"])
 
     def med(key: str):
-        values = [r[key] for r in results if r[key] is not None]
-        return float(statistics.median(values)) if values else None
+        return median_of(r[key] for r in results)
 
     missed = med("missed_cycles")
     return {

@@ -18,7 +18,6 @@ Top-level figures are the medians over the runs.
 
 from __future__ import annotations
 
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -26,7 +25,7 @@ import time
 from dataclasses import dataclass
 
 from cpmctl.bench.cycle import DEFAULT_CONTROLLER, DEFAULT_EMULATOR, BenchUnavailable, _log
-from cpmctl.bench.topology import Topology, cpu_seconds
+from cpmctl.bench.topology import Topology, check_transport, cpu_seconds, median_of
 
 POLL_S = 0.05  # s between status polls of the operator (status --watch beside it polls at 0.5 s)
 JOG_RENEW_S = 0.05  # s: a jog lease is renewed this often, as `cpmctl jog --for` does
@@ -84,10 +83,7 @@ def run_soak(runs: int = 3, transport: str = "serial", timeline: tuple[Step, ...
              controller_config: str | None = None, emulator_config: str | None = None,
              ready_timeout: float = 180.0) -> dict:
     """``runs`` sessions of ``timeline``; every run, the medians and the goals."""
-    if transport not in ("serial", "slcan"):
-        raise ValueError(f"transport must be serial or slcan, got {transport!r}")
-    if runs < 1:
-        raise ValueError(f"runs must be >= 1, got {runs}")
+    check_transport(transport, runs)
     ctl = str(controller_config or DEFAULT_CONTROLLER)
     emu = str(emulator_config or DEFAULT_EMULATOR)
     results = []
@@ -98,9 +94,7 @@ def run_soak(runs: int = 3, transport: str = "serial", timeline: tuple[Step, ...
                 results.append(_Session(topo, timeline).play())
 
     def med(key: str, sub: str | None = None):
-        vals = [(r[sub] if sub else r).get(key) for r in results]
-        vals = [v for v in vals if v is not None]
-        return float(statistics.median(vals)) if vals else None
+        return median_of((r[sub] if sub else r).get(key) for r in results)
 
     out = {
         "soak_transport": transport,

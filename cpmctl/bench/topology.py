@@ -14,6 +14,7 @@ import contextlib
 import os
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import time
@@ -22,6 +23,21 @@ from pathlib import Path
 from cpmctl.bench.cycle import BenchUnavailable, _log
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+TRANSPORTS = ("serial", "slcan")  # the links a separate emulator process is reached over
+
+
+def check_transport(transport: str, runs: int = 1) -> None:
+    """ValueError unless ``transport`` is one of :data:`TRANSPORTS` and ``runs`` >= 1."""
+    if transport not in TRANSPORTS:
+        raise ValueError(f"transport must be serial or slcan, got {transport!r}")
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+
+
+def median_of(values) -> float | None:
+    """The median of the values that are not None (None if there are none): a figure over runs."""
+    vals = [v for v in values if v is not None]
+    return float(statistics.median(vals)) if vals else None
 
 
 def cpu_seconds(pid: int) -> float | None:
@@ -43,8 +59,7 @@ class Topology:
     def __init__(self, tmp: str, controller_config: str, emulator_config: str, transport: str = "serial", *,
                  emulator_fifo_priority: int | None = None, emulator_busy_poll: bool = False,
                  ready_timeout: float = 180.0, what: str = "realtime"):
-        if transport not in ("serial", "slcan"):
-            raise ValueError(f"transport must be serial or slcan, got {transport!r}")
+        check_transport(transport)
         self.tmp = tmp
         self.what = what
         self.link = f"{tmp}/dev"
