@@ -78,12 +78,7 @@ def run(args: argparse.Namespace) -> int:
         from cpmctl.experiments.approach import print_table, run_approach_experiment
 
         out = run_approach_experiment(args.config, args.emulator_config, args.duration, args.transport, progress)
-        if args.json:
-            json.dump(out, sys.stdout)
-            sys.stdout.write("\n")
-        else:
-            print_table(out)
-        return 0
+        return _emit(out, args.json, print_table)
     if args.name == "robustness-sweep":
         out = run_sweep(
             args.config,
@@ -100,11 +95,16 @@ def run(args: argparse.Namespace) -> int:
             args.name, args.config, args.emulator_config, args.duration, args.transport, args.plot, progress,
             mcap_path=args.mcap,
         )
-    if args.json:
+    return _emit(out, args.json, _table)
+
+
+def _emit(out: dict, as_json: bool, table) -> int:
+    """The result on stdout: one JSON line, or the table ``table(out)`` prints."""
+    if as_json:
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
     else:
-        _table(out)
+        table(out)
     return 0
 
 
