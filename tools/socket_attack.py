@@ -100,14 +100,20 @@ class Attack:
                 if s.recv(1) == b"":
                     self.counts["idle_closed_by_server"] += 1
 
-    def _never_reader(self) -> None:
-        line = b'{"cmd": "status"}\n'
+    def _reconnecting(self, blocking: bool = False):
+        """Fresh connections until ``stop`` (10 ms between failed connects); the caller closes each."""
         while not self.stop.is_set():
             s = _connect(self.path)
             if s is None:
                 time.sleep(0.01)
                 continue
-            s.setblocking(False)
+            if not blocking:
+                s.setblocking(False)
+            yield s
+
+    def _never_reader(self) -> None:
+        line = b'{"cmd": "status"}\n'
+        for s in self._reconnecting():
             try:
                 while not self.stop.is_set():
                     try:
@@ -121,12 +127,7 @@ class Attack:
                 s.close()
 
     def _bigint_flood(self) -> None:
-        while not self.stop.is_set():
-            s = _connect(self.path)
-            if s is None:
-                time.sleep(0.01)
-                continue
-            s.setblocking(False)
+        for s in self._reconnecting():
             try:
                 while not self.stop.is_set():
                     try:
@@ -148,11 +149,7 @@ class Attack:
                 self.counts["reconnects"] += 1
 
     def _huge_lines(self) -> None:
-        while not self.stop.is_set():
-            s = _connect(self.path)
-            if s is None:
-                time.sleep(0.01)
-                continue
+        for s in self._reconnecting(blocking=True):
             with s:
                 try:
                     s.sendall(HUGE_LINE)
