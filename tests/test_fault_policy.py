@@ -41,6 +41,12 @@ def rig(control):
     return ctl, fw, run
 
 
+def _silence(fw):
+    """The firmware stops answering from now on, and what it had sent is lost with it."""
+    fw.silent = True
+    fw.inbox.clear()
+
+
 def test_the_default_bound_is_below_the_firmware_watchdog():
     rt = RuntimeSections()
     assert 2 * rt.loop.period < rt.safety.stale_timeout < rt.transport.watchdog_timeout
@@ -71,8 +77,7 @@ def test_stale_data_while_driving_faults_at_the_bound_with_zero_volts(rig):
     ctl, fw, run = rig
     assert ctl.request({"cmd": "hold"})["ok"]
     run(20)
-    fw.silent = True
-    fw.inbox.clear()
+    _silence(fw)
     run(19)  # 19 ms without an answer: below the 20 ms bound
     assert ctl.modes.mode == Mode.HOLD and not ctl.faults
     run(1)  # 20 ms
@@ -92,8 +97,7 @@ def test_a_gap_the_loop_caused_itself_is_not_blamed_on_the_encoder(rig):
     # comes 100 ms after the previous one and finds no answer yet; the emulator answers again a
     # few cycles later. 100 ms of wall time without data, but only 7 periods of it the
     # encoder's: no fault.
-    fw.silent = True
-    fw.inbox.clear()
+    _silence(fw)
     run(1, step=0.100)
     run(5)
     fw.silent = False
@@ -102,8 +106,7 @@ def test_a_gap_the_loop_caused_itself_is_not_blamed_on_the_encoder(rig):
     # 1 ms for the late cycle + 5 silent ones + the cycle that waits for the first answer again
     assert ctl.status()["estimator"]["max_stale_ms"] == pytest.approx(7.0, abs=1e-6)
     # the same 100 ms without data while the loop runs on time is the encoder's: ENCODER_STALE
-    fw.silent = True
-    fw.inbox.clear()
+    _silence(fw)
     run(100)
     assert ctl.faults and ctl.faults[0].code.name == "ENCODER_STALE"
 
@@ -112,8 +115,7 @@ def test_a_self_inflicted_gap_is_named_in_the_stale_reason(rig):
     ctl, fw, run = rig
     assert ctl.request({"cmd": "hold"})["ok"]
     run(5)
-    fw.silent = True
-    fw.inbox.clear()
+    _silence(fw)
     run(1, step=0.030)  # the loop itself was 29 ms late ...
     run(19)  # ... and then the encoder stays silent for the whole bound
     assert ctl.faults[0].code.name == "ENCODER_STALE"
