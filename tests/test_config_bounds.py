@@ -24,13 +24,6 @@ def base(repo):
     return data
 
 
-@pytest.fixture(scope="module")
-def model(repo):
-    from cpmctl.model import load_model
-
-    return load_model(str(repo / "config" / "cpm.yaml"))
-
-
 def refused(tmp_path, data, key, text):
     p = tmp_path / "controller.yaml"
     p.write_text(yaml.safe_dump(data))
