@@ -129,9 +129,19 @@ def _wait_exit(pid: int, timeout: float) -> int:
     raise AssertionError(f"the demo (pid {pid}) did not exit within {timeout:g} s")
 
 
-def _popen(cwd: Path, env: dict, *args: str, err_path: Path) -> subprocess.Popen:
-    return subprocess.Popen([PY, "-m", "cpmctl", "demo", "--json", *args], cwd=cwd, env=env, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.PIPE, stderr=open(err_path, "w"), text=True)  # noqa: SIM115
+@contextlib.contextmanager
+def _demo(cwd: Path, env: dict, *args: str, err_path: Path):
+    """``cpmctl demo --json ARGS`` as a child (stderr to err_path); killed and reaped at the end
+    if it is still running, whatever the test did."""
+    with open(err_path, "w") as err:  # the child keeps its own copy
+        p = subprocess.Popen([PY, "-m", "cpmctl", "demo", "--json", *args], cwd=cwd, env=env,
+                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err, text=True)
+    try:
+        yield p
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
 
 
 def _wait_text(path: Path, pred, p: subprocess.Popen, what: str) -> str:
@@ -150,15 +160,10 @@ def _wait_text(path: Path, pred, p: subprocess.Popen, what: str) -> str:
 def test_sigint_without_a_terminal_prints_lines_and_cleans_up(tmp_path, transport, controller):
     cwd, env = _relaxed_checkout(tmp_path), _env(tmp_path)
     err = tmp_path / "demo.err"
-    p = _popen(cwd, env, "--controller", controller, "--transport", transport, err_path=err)
-    try:
+    with _demo(cwd, env, "--controller", controller, "--transport", transport, err_path=err) as p:
         _wait_text(err, lambda t: re.search(r"^t=([3-9]|\d\d+)s mode=PATH", t, re.M), p, "3 s on the path")
         p.send_signal(signal.SIGINT)
         out, _ = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
     text = err.read_text()
     assert "\x1b" not in text  # a log, not a terminal: plain lines
     assert f"following paper-fig3 with {controller}" in text and f"daemon ready ({transport})" in text
@@ -171,16 +176,11 @@ def test_sigint_without_a_terminal_prints_lines_and_cleans_up(tmp_path, transpor
 def test_a_killed_daemon_is_named_and_nothing_is_left(tmp_path):
     cwd, env = _relaxed_checkout(tmp_path), _env(tmp_path)
     err = tmp_path / "demo.err"
-    p = _popen(cwd, env, err_path=err)
-    try:
+    with _demo(cwd, env, err_path=err) as p:
         text = _wait_text(err, lambda t: "following paper-fig3" in t, p, "path start")
         daemon_pid = int(re.search(r"started the daemon, pid (\d+)", text).group(1))
         os.kill(daemon_pid, signal.SIGKILL)
         out, _ = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
     text = err.read_text()
     assert p.returncode == 1, text
     assert f"the daemon (pid {daemon_pid}) exited unexpectedly: killed by SIGKILL" in text
@@ -195,8 +195,8 @@ def test_shipped_configs_run_to_the_duration_or_report_a_fault_with_its_dump(tmp
     a loaded one the daemon may fault (host stalls); then the fault and its dump must be shown."""
     env = _env(tmp_path)
     err = tmp_path / "demo.err"
-    p = _popen(REPO, env, "--duration", "4", err_path=err)
-    out, _ = p.communicate(timeout=TIMEOUT)
+    with _demo(REPO, env, "--duration", "4", err_path=err) as p:
+        out, _ = p.communicate(timeout=TIMEOUT)
     text = err.read_text()
     summary = _summary(out)
     assert summary["reason"] in ("duration", "fault"), text
@@ -221,8 +221,7 @@ def test_a_killed_demo_still_ends_its_children_through_the_parent_death_signal(t
     children SIGTERM, and the daemon does its own controlled stop to 0 V and DISABLE."""
     cwd, env = _relaxed_checkout(tmp_path), _env(tmp_path)
     err = tmp_path / "demo.err"
-    p = _popen(cwd, env, err_path=err)
-    try:
+    with _demo(cwd, env, err_path=err) as p:
         text = _wait_text(err, lambda t: "following paper-fig3" in t, p, "path start")
         pids = [int(x) for x in re.findall(r"started the \w+, pid (\d+)", text)]
         tmpdir = Path(re.search(r"files in (\S+)", text).group(1))
@@ -234,7 +233,3 @@ def test_a_killed_demo_still_ends_its_children_through_the_parent_death_signal(t
         assert len(pids) == 2 and not [x for x in pids if pid_running(x)], pids
         daemon_log = (tmpdir / "daemon.log").read_text()
         assert "SIGTERM: controlled stop" in daemon_log and "stopped: 0 V, firmware disabled" in daemon_log
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
