@@ -243,9 +243,7 @@ class Controller(ModeActions):
             if ef[0] or ef[1] or ef[2] or ef[3]:
                 axes = [n for n, b in zip(("waist", "shoulder", "elbow", "wrist"), ef, strict=True) if b]
                 self._fault(FaultCode.ENCODER_FAULT, f"firmware flags the encoder of {', '.join(axes)} invalid", now)
-        mode = self.modes.mode
-        driving = mode in ACTIVE or (mode == Mode.FAULT and not self.fault_zeroed)
-        f = self.sup.sample(sample_ok, now, gap, driving)
+        f = self.sup.sample(sample_ok, now, gap, self.drives_motors)
         if f:
             self._fault(f.code, f.reason, now)
 
