@@ -10,17 +10,13 @@ No control math here, and no timing logic beyond waiting for the processes to co
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
 import socket
 import statistics
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 from cpmctl.bench.cycle import BenchUnavailable, _log
+from cpmctl.cli.children import Child, ChildFailed, wait_notify_ready, wait_until
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 TRANSPORTS = ("serial", "slcan")  # the links a separate emulator process is reached over
@@ -86,27 +82,24 @@ class Topology:
         ctl_path, emu_path, transport, fifo, busy_poll = self._args
         tmp = self.tmp
         os.makedirs(tmp)
-        cli = [sys.executable, "-m", "cpmctl"]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env.pop("NOTIFY_SOCKET", None)
         link_args = ["--transport", "serial", "--port", self.link]
         if transport == "slcan":
             link_args = ["--transport", "can", "--can-interface", "slcan", "--can-channel", self.link]
-        self.emulator = _Proc([*cli, "emulator", "--config", emu_path, "--transport", transport, "--link", self.link,
+        self.emulator = _Proc(["emulator", "--config", emu_path, "--transport", transport, "--link", self.link,
                                "--socket", self.emu_sock, "--clock", "realtime",
                                *(["--busy-poll"] if busy_poll else [])],
-                              env, f"{tmp}/emulator.log", "the emulator", self.what)
+                              {}, f"{tmp}/emulator.log", "the emulator", self.what)
         self.procs.append(self.emulator)
         if fifo is not None:  # the emulator stands in for firmware: it must not be starved either
-            _set_fifo(self.emulator.popen.pid, fifo)
+            _set_fifo(self.emulator.pid, fifo)
         self.emulator.wait_for(lambda: os.path.exists(self.link) and os.path.exists(self.emu_sock), 60.0)
         _log(f"emulator up on {transport}; starting the daemon")
         notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         try:
             notify.bind(f"{tmp}/notify")
-            self.daemon = _Proc([*cli, "daemon", "--config", ctl_path, *link_args, "--socket", self.ctl_sock,
+            self.daemon = _Proc(["daemon", "--config", ctl_path, *link_args, "--socket", self.ctl_sock,
                                  "--state-dir", f"{tmp}/state"],
-                                dict(env, NOTIFY_SOCKET=f"{tmp}/notify"), f"{tmp}/daemon.log", "the daemon",
+                                {"NOTIFY_SOCKET": f"{tmp}/notify"}, f"{tmp}/daemon.log", "the daemon",
                                 self.what)
             self.procs.append(self.daemon)
             self.daemon.wait_ready(notify, self.ready_timeout)
@@ -127,59 +120,35 @@ def _set_fifo(pid: int, priority: int) -> None:
 
 
 class _Proc:
-    """A child process whose stderr goes to a file (a pipe nobody reads would stall it)."""
+    """One ``cpmctl`` subcommand as a child process (:class:`cpmctl.cli.children.Child`: output
+    in a log file, its own session, SIGTERM if the bench dies), its failures as BenchUnavailable."""
 
     def __init__(self, argv: list[str], env: dict, log_path: str, what: str, bench: str = "realtime"):
+        """``argv``: after ``python -m cpmctl``; ``env``: added to ours, systemd's variables removed."""
         self.what = what
         self.bench = bench
-        self.log_path = log_path
-        with open(log_path, "w") as log:
-            self.popen = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                          stderr=log)
+        self.child = Child(what, argv, log_path, env)
+        self.popen = self.child.popen
 
     @property
     def pid(self) -> int:
-        return self.popen.pid
+        return self.child.pid
+
+    def _unavailable(self, fn, *args):
+        try:
+            return fn(*args)
+        except ChildFailed as err:
+            raise BenchUnavailable(f"{self.bench}: {err}") from None
 
     def check(self) -> None:
-        if self.popen.poll() is not None:
-            raise BenchUnavailable(f"{self.bench}: {self.what} exited with {self.popen.returncode}: {self.tail()}")
-
-    def tail(self) -> str:
-        with contextlib.suppress(OSError):
-            lines = [ln for ln in Path(self.log_path).read_text(errors="replace").splitlines() if ln.strip()]
-            if lines:
-                return lines[-1]
-        return "(no output)"
+        self._unavailable(self.child.check)
 
     def terminate(self) -> None:
-        p = self.popen
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout=15.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        self.child.end(15.0)
 
     def wait_for(self, ok, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while not ok():
-            self.check()
-            if time.monotonic() > deadline:
-                raise BenchUnavailable(f"{self.bench}: {self.what} did not come up within {timeout:g} s")
-            time.sleep(0.05)
+        self._unavailable(wait_until, ok, self.child, timeout, "come up", lambda: False)
 
     def wait_ready(self, notify: socket.socket, timeout: float) -> None:
         """Play systemd: wait for READY=1 on the notify socket."""
-        deadline = time.monotonic() + timeout
-        notify.settimeout(0.2)
-        while time.monotonic() < deadline:
-            self.check()
-            try:
-                msg = notify.recv(4096).decode(errors="replace")
-            except TimeoutError:
-                continue
-            if "READY=1" in msg.split("\n"):
-                return
-        raise BenchUnavailable(f"{self.bench}: no READY=1 from {self.what} within {timeout:g} s")
+        self._unavailable(wait_notify_ready, notify, self.child, timeout, lambda elapsed: None, lambda: False)
