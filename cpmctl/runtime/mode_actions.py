@@ -20,6 +20,8 @@ from __future__ import annotations
 import logging
 import math
 
+import numpy as np
+
 from cpmctl.control.approach import ApproachError
 from cpmctl.control.layout import F_ZERO_OUTPUT, PS_ARC_REF, PS_REF_STARTED
 from cpmctl.runtime.approach import FAILED, HAND_OVER, ApproachPhase, approach_target
@@ -181,8 +183,9 @@ class ModeActions:
         self.run.holder.step(self.est.q, self.est.qd, 0.0)  # dt = 0: the transversal error, for status only
         # The servo's a = kp e + kd (q'_ref + ff - q') + ki int e: ff = q''_ref / kd adds exactly the
         # acceleration feedforward q''_ref of computed torque (M q''_ref) without a second servo kernel.
-        ff = self.approach_qd_servo
-        ff[:] = self.qd_ref + ap.qdd_ref / self.H[H_KD : H_KD + 4]
+        ff = self.approach_qd_servo  # (in place: no arrays allocated per cycle)
+        np.divide(ap.qdd_ref, self.H[H_KD : H_KD + 4], out=ff)
+        ff += self.qd_ref
         self._servo(dt, ff)
         if stopping and ap.rate == 0.0:
             self._enter_hold("controlled stop during the approach done", now, from_ref=True)
