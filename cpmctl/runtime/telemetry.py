@@ -33,7 +33,6 @@ import importlib.util
 import os
 import select
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -42,7 +41,7 @@ import numpy as np
 
 from cpmctl.errors import CpmError
 from cpmctl.runtime import record as rec
-from cpmctl.runtime.writer_process import become_background, read_available, report_status, spawn_writer, stop_writer
+from cpmctl.runtime.writer_process import PipeFedWriter, become_background, read_available, report_status
 
 FORMATS = ("csv", "mcap")
 POLL_PERIOD = 0.05  # s, the writer process takes what is queued this often
@@ -82,7 +81,7 @@ def session_paths(
     return {f: base.with_suffix(f".{f}") for f in parse_formats(formats)}
 
 
-class TelemetryWriter:
+class TelemetryWriter(PipeFedWriter):
     """Streams cycle records to a writer process; see the module doc.
 
     >>> w = TelemetryWriter(csv_path="run.csv").start()   # doctest: +SKIP
@@ -103,6 +102,7 @@ class TelemetryWriter:
         config_path: str | os.PathLike | None = None,
         max_file_bytes: int = 0,
     ):
+        super().__init__()
         if csv_path is None and mcap_path is None:
             raise TelemetryError("telemetry: give csv_path and/or mcap_path")
         if mcap_path is not None and not mcap_available():
@@ -124,10 +124,7 @@ class TelemetryWriter:
         self.dropped = 0  # records lost: queue full, or the writer gone
         self.bad_records = 0  # offers that were not a contiguous buffer (counted in dropped too)
         self.capacity_records = 0  # the pipe's real capacity in records (known after start)
-        self._fd: int | None = None
-        self._proc: subprocess.Popen | None = None
         self._dead = False
-        self.exit_code: int | None = None
 
     # --- lifecycle -----------------------------------------------------------------------------
     def start(self, timeout: float = 30.0) -> TelemetryWriter:
@@ -146,25 +143,14 @@ class TelemetryWriter:
             args += ["--mcap", str(self.mcap_path)]
             if self.config_path is not None:
                 args += ["--config", self.config_path]
-        self._proc, w, capacity = spawn_writer(
+        capacity = self._spawn(
             "from cpmctl.runtime.telemetry import writer_main; raise SystemExit(writer_main())", args,
             self.queue_size * rec.REC_BYTES, TelemetryError, "telemetry", "telemetry: writer failed to start",
             timeout)
         self.capacity_records = capacity // rec.REC_BYTES
         if not self.lossless:
-            os.set_blocking(w, False)
-        self._fd = w
+            os.set_blocking(self._fd, False)
         return self
-
-    def close(self, timeout: float = 30.0) -> int | None:
-        """End of stream: the writer drains the queue, completes its files and exits."""
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-        if self._proc is not None:
-            self.exit_code = stop_writer(self._proc, timeout)
-            self._proc = None
-        return self.exit_code
 
     def __enter__(self) -> TelemetryWriter:
         return self if self._fd is not None else self.start()

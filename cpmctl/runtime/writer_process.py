@@ -4,7 +4,8 @@
 Parent side: :func:`spawn_writer` makes the data pipe (its kernel buffer grown to the bound the
 caller asks for) and a status pipe, starts ``python -c <entry>`` with both read/write ends passed,
 waits for the child's one-line ``ok`` (or its error, raised as the caller's error class), and
-returns the process and the write end; :func:`stop_writer` waits for it to finish (kills it past
+returns the process and the write end (:class:`PipeFedWriter` keeps them for a writer class);
+:func:`stop_writer` waits for it to finish (kills it past
 ``timeout``). Child side: :func:`report_status` answers the parent, :func:`read_available`
 takes what is queued without blocking, :func:`become_background` drops real-time scheduling.
 
@@ -64,6 +65,32 @@ def stop_writer(proc: subprocess.Popen, timeout: float = 30.0) -> int:
     except subprocess.TimeoutExpired:
         proc.kill()
         return proc.wait()
+
+
+class PipeFedWriter:
+    """The parent side held by a writer class: the process (``_proc``), the write end of its pipe
+    (``_fd``, None when closed or never opened) and its ``exit_code`` once it has finished."""
+
+    def __init__(self) -> None:
+        self._fd: int | None = None
+        self._proc: subprocess.Popen | None = None
+        self.exit_code: int | None = None
+
+    def _spawn(self, entry: str, args: list[str], pipe_bytes: int, error: type[Exception], what: str,
+               failed: str, timeout: float) -> int:
+        """:func:`spawn_writer`, keeping the process and the (blocking) write end; the pipe's bytes."""
+        self._proc, self._fd, capacity = spawn_writer(entry, args, pipe_bytes, error, what, failed, timeout)
+        return capacity
+
+    def close(self, timeout: float = 30.0) -> int | None:
+        """End of stream: the writer drains the pipe, completes its files and exits."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if self._proc is not None:
+            self.exit_code = stop_writer(self._proc, timeout)
+            self._proc = None
+        return self.exit_code
 
 
 def size_pipe(fd: int, nbytes: int) -> int:

@@ -18,12 +18,11 @@ import contextlib
 import os
 import signal
 import struct
-import subprocess
 import time
 from pathlib import Path
 
 from cpmctl.errors import CommandError, TransportError
-from cpmctl.runtime.writer_process import read_available, report_status, spawn_writer, stop_writer
+from cpmctl.runtime.writer_process import PipeFedWriter, read_available, report_status
 
 # t [s, monotonic], CAN id, data length, 1 = sent by us, data (8 bytes, zero padded)
 _REC = struct.Struct("<dIBB8s2x")
@@ -49,28 +48,24 @@ def check_path(path: str | os.PathLike) -> Path:
     return p
 
 
-class CanLogWriter:
+class CanLogWriter(PipeFedWriter):
     """The loop side: ``offer(frame, sent)`` for every frame (the link's tap); ``close()`` at exit."""
 
     def __init__(self, path: str | os.PathLike, channel: str = "cpm", epoch_offset_s: float | None = None):
+        super().__init__()
         self.path = check_path(path)
         self.channel = channel
         self.epoch_offset_s = time.time() - time.monotonic() if epoch_offset_s is None else epoch_offset_s
         self._buf = bytearray()
         self._n = 0
-        self._fd: int | None = None
-        self._proc: subprocess.Popen | None = None
         self.offered = 0
         self.dropped = 0  # frames lost to a full pipe or a dead writer
-        self.exit_code: int | None = None
 
     def start(self, timeout: float = 30.0) -> CanLogWriter:
         args = ["--out", str(self.path), "--channel", self.channel, "--epoch-offset", repr(self.epoch_offset_s)]
-        self._proc, w, _ = spawn_writer(
-            "from cpmctl.transport.can_log import writer_main; raise SystemExit(writer_main())", args,
-            1 << 20, CanLogError, "--can-log", f"--can-log {self.path}", timeout)
-        os.set_blocking(w, False)
-        self._fd = w
+        self._spawn("from cpmctl.transport.can_log import writer_main; raise SystemExit(writer_main())", args,
+                    1 << 20, CanLogError, "--can-log", f"--can-log {self.path}", timeout)
+        os.set_blocking(self._fd, False)
         return self
 
     # --- the hot path ------------------------------------------------------------------------
@@ -107,14 +102,8 @@ class CanLogWriter:
             self._fd = None
 
     def close(self, timeout: float = 30.0) -> int | None:
-        self._flush()
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-        if self._proc is not None:
-            self.exit_code = stop_writer(self._proc, timeout)
-            self._proc = None
-        return self.exit_code
+        self._flush()  # the last, partial batch
+        return super().close(timeout)
 
     def status(self) -> dict:
         return {"file": str(self.path), "offered": self.offered, "dropped": self.dropped}
