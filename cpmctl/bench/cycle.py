@@ -23,9 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-REPO_CONFIG = Path(__file__).resolve().parents[2] / "config"
-DEFAULT_CONTROLLER = REPO_CONFIG / "controller.yaml"
-DEFAULT_EMULATOR = REPO_CONFIG / "emulator.yaml"
+from cpmctl.config.shipped import shipped_path
+
+# the shipped configs (cpmctl/config/shipped: the repository's config/ in a checkout, packaged in a wheel)
+DEFAULT_CONTROLLER = Path(shipped_path("controller.yaml"))
+DEFAULT_EMULATOR = Path(shipped_path("emulator.yaml"))
 PATH_NAME = "paper-fig3"
 
 

@@ -12,17 +12,16 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 
 from cpmctl.config.emulator import EmulatorConfig, load_emulator
+from cpmctl.config.shipped import shipped_path
 from cpmctl.emulator.device import LOCKSTEP, EmulatedDevice
 from cpmctl.emulator.plant import make_plant
 from cpmctl.errors import ConfigError
 from firmware_protocol import CommandCode, DeviceCommand, VersionRequest, VoltageCommand, encode
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
 _U = (0.5, 6.0, -4.0, 2.0)
 GOAL_FACTOR = 5.0
 
@@ -68,12 +67,12 @@ def measure(cfg: EmulatorConfig, batches: int, batch: int) -> dict:
 
 def run(quick: bool = False) -> dict:
     batches, batch = (5, 50) if quick else (15, 200)
-    base = load_emulator(str(CONFIG / "emulator.yaml"))
+    base = load_emulator(shipped_path("emulator.yaml"))
     engines: dict[str, dict] = {"native": measure(base, batches, batch)}
     try:  # the pinocchio engine is an optional extra: without it, say so and keep the native figure
         cases = {
             "pinocchio": dataclasses.replace(base, plant=dataclasses.replace(base.plant, engine="pinocchio")),
-            "pinocchio_structural": load_emulator(str(CONFIG / "emulator-structural.yaml")),
+            "pinocchio_structural": load_emulator(shipped_path("emulator-structural.yaml")),
         }
         engines.update({name: measure(cfg, batches, batch) for name, cfg in cases.items()})
         factor = engines["pinocchio_structural"]["realtime_factor"]

@@ -24,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "controller.yaml"
+from cpmctl.config.shipped import shipped_path
+
+DEFAULT_CONFIG = Path(shipped_path("controller.yaml"))
 PATH_NAME = "paper-fig3"
 
 # Run in a subprocess: time the import and first call of the kernel (compiling or loading it).
