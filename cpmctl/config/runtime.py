@@ -8,7 +8,6 @@ section has defaults, so a controller.yaml without them gives a working developm
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -383,8 +382,3 @@ def runtime_sections(cfg: object) -> RuntimeSections:
         return cfg
     defaults = RuntimeSections()
     return RuntimeSections(**{k: getattr(cfg, k, getattr(defaults, k)) for k in RUNTIME_KEYS})
-
-
-def seconds_to_cycles(seconds: float, period: float) -> int:
-    """Whole control cycles covering ``seconds`` (at least 1)."""
-    return max(1, int(math.ceil(seconds / period - 1e-9)))
