@@ -18,12 +18,11 @@ import contextlib
 import os
 import signal
 import struct
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 from cpmctl.errors import CommandError, TransportError
+from cpmctl.runtime.writer_process import PipeFedWriter, read_available, report_status
 
 # t [s, monotonic], CAN id, data length, 1 = sent by us, data (8 bytes, zero padded)
 _REC = struct.Struct("<dIBB8s2x")
@@ -49,48 +48,24 @@ def check_path(path: str | os.PathLike) -> Path:
     return p
 
 
-class CanLogWriter:
+class CanLogWriter(PipeFedWriter):
     """The loop side: ``offer(frame, sent)`` for every frame (the link's tap); ``close()`` at exit."""
 
     def __init__(self, path: str | os.PathLike, channel: str = "cpm", epoch_offset_s: float | None = None):
+        super().__init__()
         self.path = check_path(path)
         self.channel = channel
         self.epoch_offset_s = time.time() - time.monotonic() if epoch_offset_s is None else epoch_offset_s
         self._buf = bytearray()
         self._n = 0
-        self._fd: int | None = None
-        self._proc: subprocess.Popen | None = None
         self.offered = 0
         self.dropped = 0  # frames lost to a full pipe or a dead writer
-        self.exit_code: int | None = None
 
     def start(self, timeout: float = 30.0) -> CanLogWriter:
-        from cpmctl.runtime.telemetry import _read_status, _size_pipe
-
-        r, w = os.pipe()
-        sr, sw = os.pipe()
-        _size_pipe(w, 1 << 20)
-        args = [sys.executable, "-c",
-                "from cpmctl.transport.can_log import writer_main; raise SystemExit(writer_main())",
-                "--fd", str(r), "--status-fd", str(sw), "--out", str(self.path), "--channel", self.channel,
-                "--epoch-offset", repr(self.epoch_offset_s)]
-        try:
-            self._proc = subprocess.Popen(args, pass_fds=(r, sw), stdin=subprocess.DEVNULL, close_fds=True)
-        except OSError as err:
-            for fd in (r, w, sr, sw):
-                os.close(fd)
-            raise CanLogError(f"--can-log: cannot start the writer process: {err.strerror or err}") from None
-        os.close(r)
-        os.close(sw)
-        reply = _read_status(sr, timeout)
-        os.close(sr)
-        if reply != "ok":
-            os.close(w)
-            self._proc.wait(timeout=5.0)
-            self._proc = None
-            raise CanLogError(f"--can-log {self.path}: {reply or 'the writer did not start'}")
-        os.set_blocking(w, False)
-        self._fd = w
+        args = ["--out", str(self.path), "--channel", self.channel, "--epoch-offset", repr(self.epoch_offset_s)]
+        self._spawn("from cpmctl.transport.can_log import writer_main; raise SystemExit(writer_main())", args,
+                    1 << 20, CanLogError, "--can-log", f"--can-log {self.path}", timeout)
+        os.set_blocking(self._fd, False)
         return self
 
     # --- the hot path ------------------------------------------------------------------------
@@ -127,18 +102,8 @@ class CanLogWriter:
             self._fd = None
 
     def close(self, timeout: float = 30.0) -> int | None:
-        self._flush()
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-        if self._proc is not None:
-            try:
-                self.exit_code = self._proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self.exit_code = self._proc.wait()
-            self._proc = None
-        return self.exit_code
+        self._flush()  # the last, partial batch
+        return super().close(timeout)
 
     def status(self) -> dict:
         return {"file": str(self.path), "offered": self.offered, "dropped": self.dropped}
@@ -161,25 +126,16 @@ def writer_main(argv: list[str] | None = None) -> int:
 
         logger = can.Logger(a.out)
     except Exception as err:  # noqa: BLE001 - python-can raises ValueError, OSError, ImportError
-        os.write(a.status_fd, f"cannot open: {err}\n".encode())
+        report_status(a.status_fd, f"cannot open: {err}")
         return 2
-    os.write(a.status_fd, b"ok\n")
-    os.close(a.status_fd)
+    report_status(a.status_fd)
     os.set_blocking(a.fd, False)
     buf = bytearray()
     eof = False
     try:
         while not eof:
             time.sleep(POLL_PERIOD)
-            while True:
-                try:
-                    chunk = os.read(a.fd, 1 << 16)
-                except BlockingIOError:
-                    break
-                if not chunk:
-                    eof = True
-                    break
-                buf += chunk
+            eof = read_available(a.fd, buf)
             n = len(buf) // REC_BYTES
             for i in range(n):
                 t, can_id, dlc, sent, data = _REC.unpack_from(buf, i * REC_BYTES)
