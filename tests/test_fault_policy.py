@@ -189,3 +189,35 @@ def test_overruns_fault_only_while_driving(rig):
     run(1)
     assert ctl.modes.mode == Mode.FAULT and ctl.faults[0].code.name == "LOOP_OVERRUN"
     assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]
+
+
+def test_a_late_write_is_stamped_when_it_was_written_not_at_its_deadline(control):
+    """A cycle preempted before its write sends 2.6 ms after its deadline. The firmware samples
+    the arm when the command arrives, so the reply shows 3.6 ms of motion since the previous one.
+    Stamped with the deadline (1 ms apart) the estimator saw 0.1 m/s x 3.6 = 0.36 m/s, above its
+    0.25 m/s bound: ENCODER_IMPLAUSIBLE during normal motion. Stamped at the write it is 0.1 m/s."""
+    from cpmctl.runtime.estimator import EST_OK, EST_RATE, Estimator
+    from cpmctl.runtime.firmware_session import FirmwareSession
+
+    rt = RuntimeSections()
+    raw0 = reading_of(control.model, Q0)
+    moved = (raw0[0], raw0[1] + 0.1 * 0.0036, raw0[2], raw0[3])  # 3.6 ms at 0.1 m/s (the top speed)
+
+    def replay(session) -> int:
+        est = Estimator(control.model.P, rt.estimator, rt.loop.period)
+        session.send_cycle([0.0] * 4, now=0.000)  # seq 0, on time
+        code0 = est.update(0, raw0, session.sent_at[0])
+        write_clock[0] = 0.0036  # the next write runs 2.6 ms after its 1 ms deadline
+        session.send_cycle([0.0] * 4, now=0.001)  # seq 1
+        assert code0 == EST_OK
+        return est.update(1, moved, session.sent_at[1])
+
+    write_clock = [0.0]
+    fw = FirmwareDouble(raw0)
+    fw.open()
+    stamped_at_write = FirmwareSession(fw)
+    stamped_at_write.send_clock = lambda: write_clock[0]
+    assert replay(stamped_at_write) == EST_OK
+    write_clock[0] = 0.0
+    at_deadline = FirmwareSession(fw)  # the lock-step stamp: the cycle's now
+    assert replay(at_deadline) == EST_RATE

@@ -123,6 +123,7 @@ class Daemon:
         self._open_can_log()
         self.link.open()
         self.ctl = Controller(control, rt, self.link, recorder=self.recorder, telemetry=None)
+        self.ctl.fw.send_clock = time.monotonic  # each reply's sample time: when its command was written
         self.notifier.status(f"handshake on {describe_transport(rt.transport)}")
         self.ctl.handshake()
         v = self.ctl.fw.version

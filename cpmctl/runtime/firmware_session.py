@@ -65,6 +65,12 @@ class FirmwareSession:
         self.seq = 0  # seq of the next VOLTAGE_CMD
         self.last_sent_seq = -1
         self.sent_at = [None] * 256  # when each seq was sent [s]: the firmware samples on it
+        # The clock that stamps each VOLTAGE_CMD as it is written (the daemon: time.monotonic, the
+        # domain of the loop's deadlines). None: the cycle's ``now`` (lock-step, where the deadline
+        # is the send time). A cycle preempted before its write sends late; the firmware samples
+        # the arm when the command arrives, so the deadline would understate the interval to the
+        # previous sample and make a normal motion look like an implausible jump.
+        self.send_clock = None
         self.heartbeat_every = max(1, heartbeat_every)
         self._hb_count = 0
         self._hb_counter = 0
@@ -143,8 +149,9 @@ class FirmwareSession:
                 for code in self._pending_cmds:
                     link.send(encode(DeviceCommand(code)))
                 self._pending_cmds.clear()
+            sent = now if self.send_clock is None else self.send_clock()
             link.send(encode(VoltageCommand(self.seq, (float(u[0]), float(u[1]), float(u[2]), float(u[3])))))
-            self.sent_at[self.seq] = now
+            self.sent_at[self.seq] = sent
             self.last_sent_seq = self.seq
             self.seq = (self.seq + 1) & 0xFF
             self._hb_count += 1
