@@ -94,7 +94,8 @@ def test_actuator_bodies_add_their_relative_motion_and_only_that(cfg):
 def test_projected_tree_conserves_energy(cfg):
     plant = dataclasses.replace(cfg.plant, motor_B_scale=0.0, end_stop_damping=0.0, engine="pinocchio")
     fr = dataclasses.replace(cfg.friction, coulomb=(0.0,) * 4, static=(0.0,) * 4, viscous=(0.0,) * 4)
-    p = PinocchioPlant(dataclasses.replace(cfg, plant=plant, friction=fr))
+    lock = dataclasses.replace(cfg.self_locking, friction_angle=(0.0,) * 4)  # drive friction dissipates
+    p = PinocchioPlant(dataclasses.replace(cfg, plant=plant, friction=fr, self_locking=lock))
     p.reset([0.3, 0.6, -1.6, 1.0], [0.5, -0.6, 0.8, 1.0])
     e0 = p.energy()
     ke = 0.5 * 1.0  # order of the kinetic energy [J], to scale the tolerance

@@ -77,7 +77,8 @@ def test_elastic_transmissions_conserve_energy(structural):
     each contact, which lowers RK4's order there: the drift must still vanish as the step shrinks."""
     plant = dataclasses.replace(structural.plant, motor_B_scale=0.0, end_stop_damping=0.0)
     fr = dataclasses.replace(structural.friction, coulomb=(0.0,) * 4, static=(0.0,) * 4, viscous=(0.0,) * 4)
-    cfg = dataclasses.replace(structural, plant=plant, friction=fr)
+    lock = dataclasses.replace(structural.self_locking, friction_angle=(0.0,) * 4)  # drive friction dissipates
+    cfg = dataclasses.replace(structural, plant=plant, friction=fr, self_locking=lock)
     cfg = with_structure(cfg, motor_inductance=(0.0,) * 4, worm_damping=0.0, screw_damping=(0.0,) * 3)
     smooth = with_structure(cfg, nut_play=(0.0,) * 3, waist_backlash=0.0)
     worst, e0, _ = energy_drift(smooth, 5)

@@ -31,7 +31,8 @@ from cpmctl.emulator import structural as T
 from cpmctl.emulator.friction import joint_friction_k
 from cpmctl.emulator.pin_chain import ARM_Q, HOUSING_Q, N_Q, ROD_Q, build_chain, import_pinocchio, wrist_point
 from cpmctl.emulator.pin_constraint import PER_ACT, loop_closure_k
-from cpmctl.emulator.true_params import true_params
+from cpmctl.emulator.self_lock import add_lock_torque_k, lock_spring_energy_k, preload_anchors_k, slide_anchors_k
+from cpmctl.emulator.true_params import pack_self_locking, true_params
 from cpmctl.errors import ModelError
 
 STATE = 20
@@ -61,15 +62,35 @@ def _column(c, gphi, gs, rows, vals):
 
 
 @njit(cache=True)
-def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv, tau, xdot):
+def lock_coordinates_k(x, Q, QD, gs, S, lq, lqd, ldl):
+    """Where each drive's self-locking contact sits (the series choice, docs/plant-engines.md):
+    on the MOTOR side m (load units; l' = 1, the contact spring is the nut's k_ax itself) where the
+    transmission is elastic, at the joint q (l' = l'(q)) where it is rigid."""
+    for i in range(4):
+        if S[T.NS * i + T.ELASTIC] != 0.0:
+            lq[i] = x[8 + i]
+            lqd[i] = x[12 + i]
+            if i > 0:
+                ldl[i - 1] = 1.0
+        else:
+            lq[i] = x[i]
+            lqd[i] = x[4 + i]
+            if i > 0:
+                ldl[i - 1] = gs[i - 1]
+
+
+@njit(cache=True)
+def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv, tau, anchor, L, lq, lqd, ldl,
+                 ltau, gains, xdot):
     """xdot (20,) at the stage state xs. In: Mt, crba's upper triangle; b, the tree's nonlinear
-    effects C Q' + g at (Q, Q'). Both are overwritten (b becomes rnea(Q, Q', gamma) + motor terms)."""
+    effects C Q' + g at (Q, Q'). Both are overwritten (b becomes rnea(Q, Q', gamma) + motor terms).
+    Out besides xdot: L (4,), the self-locking drives' normal load; gains (2,4), their k and c."""
     for a in range(N_Q):
         f[a] = 0.0
     plant_friction_k(xs[4:8], Xf, tau)
     for i in range(4):
         f[ARM_Q[i]] = tau[i]
-    # Symmetrise M_tree from its upper triangle; b += M_tree gamma; motors, transmissions, end stops
+    # Symmetrise M_tree from its upper triangle; b += M_tree gamma
     for a in range(N_Q):
         for c in range(a + 1, N_Q):
             Mt[c, a] = Mt[a, c]
@@ -78,6 +99,29 @@ def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv
         for c in range(N_Q):
             acc += Mt[a, c] * gamma[c]
         b[a] += acc
+    rows = np.empty((4, 3), dtype=np.int64)
+    vals = np.empty((4, 3))
+    nnz = np.empty(4, dtype=np.int64)
+    for c in range(4):
+        nnz[c] = _column(c, gphi, gs, rows[c], vals[c])
+    # the self-locking drives (cpmctl.emulator.self_lock): normal load L = the rigid-body load
+    # G^T rnea(Q, Q', gamma) = C q' + G of the joint (rigid axis) or the nut's / worm's contact force
+    # F_tr (elastic axis: the lock sits on the motor side, in series behind the play and compliance)
+    lock_coordinates_k(xs, Q, QD, gs, S, lq, lqd, ldl)
+    ftr = np.zeros(4)
+    for i in range(4):
+        k = _LOAD[i]
+        if S[T.NS * i + T.ELASTIC] != 0.0:
+            ftr[i] = T.transmission_force_k(i, xs[8 + i] - Q[k], xs[12 + i] - QD[k], S)
+            L[i] = ftr[i]
+        else:
+            acc = 0.0
+            for u in range(nnz[i]):
+                acc += vals[i, u] * b[rows[i, u]]
+            L[i] = acc
+        ltau[i] = 0.0
+    add_lock_torque_k(lq, lqd, L, ldl, anchor, Xf, gains, ltau)
+    # motors, transmissions, end stops
     for i in range(4):
         base = T.NS * i
         k = _LOAD[i]
@@ -86,6 +130,7 @@ def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv
         if S[base + T.ELASTIC] == 0.0:
             force, di = T.motor_force_k(i, usat[i], xs[16 + i], QD[k], S)
             f[k] += force
+            f[ARM_Q[i]] += ltau[i]
             Mt[k, k] += S[base + T.M_ROT]
             b[k] += S[base + T.M_ROT] * gamma[k]
             xdot[8 + i] = QD[k]  # m follows the load (not a state)
@@ -93,17 +138,11 @@ def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv
         else:
             w = xs[12 + i]
             force, di = T.motor_force_k(i, usat[i], xs[16 + i], w, S)
-            ftr = T.transmission_force_k(i, xs[8 + i] - Q[k], w - QD[k], S)
-            f[k] += ftr
+            f[k] += ftr[i]
             xdot[8 + i] = w
-            xdot[12 + i] = (force - ftr) / S[base + T.M_ROT]
+            xdot[12 + i] = (force - ftr[i] + ltau[i]) / S[base + T.M_ROT]
         xdot[16 + i] = di
     # reduced equations G^T M G q'' = G^T (f - b), over the nonzeros of G
-    rows = np.empty((4, 3), dtype=np.int64)
-    vals = np.empty((4, 3))
-    nnz = np.empty(4, dtype=np.int64)
-    for c in range(4):
-        nnz[c] = _column(c, gphi, gs, rows[c], vals[c])
     for r in range(4):
         acc = 0.0
         for u in range(nnz[r]):
@@ -126,7 +165,8 @@ def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv
 # the scratch vector W of one plant: offsets of its pieces
 W_XS, W_Q, W_QD, W_GAMMA, W_GPHI, W_GS, W_F, W_RHS, W_PIV, W_TAU, W_USAT, W_MR = (
     0, 20, 30, 40, 50, 53, 56, 66, 70, 74, 78, 82)
-W_LEN = 98
+W_LOAD, W_LQ, W_LQD, W_LDL, W_LTAU, W_GAINS = 98, 102, 106, 110, 113, 117  # the self-locking drives
+W_LEN = 125
 
 
 @njit(cache=True)
@@ -140,9 +180,10 @@ def start_k(x, W, C):
 
 
 @njit(cache=True)
-def stage_k(stage, x, K, W, Mt, nle, S, Xf, C, h):
+def stage_k(stage, x, anchor, K, W, Mt, nle, S, Xf, C, h):
     """RK4 stage ``stage`` (0..3): its derivative into K[stage] from pinocchio's Mt, nle at the
-    stage state, then the next stage's state and tree coordinates (after stage 3: x advanced)."""
+    stage state, then the next stage's state and tree coordinates (after stage 3: x advanced and
+    the self-locking anchors (4,) slid, with the load and gains of the last stage)."""
     xs = W[W_XS : W_XS + STATE]
     Q = W[W_Q : W_Q + N_Q]
     QD = W[W_QD : W_QD + N_Q]
@@ -151,7 +192,8 @@ def stage_k(stage, x, K, W, Mt, nle, S, Xf, C, h):
     gs = W[W_GS : W_GS + 3]
     derivative_k(xs, W[W_USAT : W_USAT + 4], Mt, nle, QD, Q, gphi, gs, gamma, S, Xf, W[W_F : W_F + N_Q],
                  W[W_MR : W_MR + 16].reshape((4, 4)), W[W_RHS : W_RHS + 4], W[W_PIV : W_PIV + 4],
-                 W[W_TAU : W_TAU + 4], K[stage])
+                 W[W_TAU : W_TAU + 4], anchor, W[W_LOAD : W_LOAD + 4], W[W_LQ : W_LQ + 4], W[W_LQD : W_LQD + 4],
+                 W[W_LDL : W_LDL + 3], W[W_LTAU : W_LTAU + 4], W[W_GAINS : W_GAINS + 8].reshape((2, 4)), K[stage])
     if stage < 3:
         c = h if stage == 2 else 0.5 * h
         for i in range(STATE):
@@ -161,6 +203,10 @@ def stage_k(stage, x, K, W, Mt, nle, S, Xf, C, h):
             x[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
             xs[i] = x[i]
     loop_closure_k(xs[0:4], xs[4:8], C, Q, QD, gphi, gs, gamma)
+    if stage == 3:
+        lq = W[W_LQ : W_LQ + 4]
+        lock_coordinates_k(x, Q, QD, gs, S, lq, W[W_LQD : W_LQD + 4], W[W_LDL : W_LDL + 3])
+        slide_anchors_k(lq, W[W_LOAD : W_LOAD + 4], anchor, Xf, W[W_GAINS : W_GAINS + 8].reshape((2, 4)))
 
 
 @njit(cache=True)
@@ -176,7 +222,7 @@ def motor_side_view_k(x, Q, S, meas):
 
 
 def friction_vector(cfg: EmulatorConfig) -> np.ndarray:
-    """The friction block of the plant's X vector (:mod:`cpmctl.emulator.plant_layout`)."""
+    """The friction and self-locking blocks of the plant's X vector (:mod:`cpmctl.emulator.plant_layout`)."""
     Xf = np.zeros(X.X_LEN)
     fr = cfg.friction
     Xf[X.F_COULOMB : X.F_COULOMB + 4] = fr.coulomb
@@ -184,6 +230,7 @@ def friction_vector(cfg: EmulatorConfig) -> np.ndarray:
     Xf[X.V_STRIBECK : X.V_STRIBECK + 4] = fr.stribeck_velocity
     Xf[X.B_VISCOUS : X.B_VISCOUS + 4] = fr.viscous
     Xf[X.V_STICK : X.V_STICK + 4] = fr.stick_velocity
+    pack_self_locking(cfg, Xf)
     return Xf
 
 
@@ -226,6 +273,9 @@ class PinocchioPlant:
         self._usat = W[W_USAT : W_USAT + 4]
         self._k = z((4, STATE))  # RK4 stages k1..k4
         self.x = z(STATE)
+        self.lock_anchor = z(4)  # the self-locking drives' friction anchors (plant state, docs/plant-engines.md)
+        self._lq, self._ldl = W[W_LQ : W_LQ + 4], W[W_LDL : W_LDL + 3]
+        self._gains = W[W_GAINS : W_GAINS + 8].reshape((2, 4))
         self.u_applied = z(4)
         self.limited_mask = 0
         self.cycles = 0
@@ -247,10 +297,41 @@ class PinocchioPlant:
         for i in range(4):  # motor side at the load, centred in its play, moving with it
             self.x[8 + i] = self._Q[_LOAD[i]]
             self.x[12 + i] = self._QD[_LOAD[i]]
+        self._preload_lock()
         motor_side_view_k(self.x, self._Q, self.S, self.encoder_view)
         self.u_applied[:] = 0.0
         self.limited_mask = 0
         self.cycles = 0
+
+    def _preload_lock(self) -> None:
+        """As after standing still: each drive carries the static load at (q, q'), the rigid-body
+        load C q' + G (pinocchio's rnea with Q'' = gamma). An elastic axis carries it through its
+        transmission (the motor side placed at the flank, deflected by F / k) into the lock on the
+        motor side; a rigid axis in the lock at the joint. Lock off: the anchors sit at the state."""
+        load = np.zeros(4)
+        if self.Xf[X.LOCK_ON] != 0.0:
+            pin, S = self.pin, self.S
+            joint_load = self._g_matrix().T @ pin.rnea(self.model, self.data, self._Q, self._QD, self._gamma)
+            for i in range(4):
+                base = T.NS * i
+                if S[base + T.ELASTIC] == 0.0:
+                    load[i] = joint_load[i]
+                    continue
+                F = joint_load[i] / (1.0 if i == 0 else self._gs[i - 1])  # on the load coordinate
+                if abs(F) > 1e-9:  # a load (not rounding of zero, as at the vertical waist): take up the play
+                    self.x[8 + i] = self._Q[_LOAD[i]] + np.sign(F) * (0.5 * S[base + T.GAP] + abs(F) / S[base + T.K_TR])
+                load[i] = T.transmission_force_k(i, self.x[8 + i] - self._Q[_LOAD[i]], 0.0, S)
+        lock_coordinates_k(self.x, self._Q, self._QD, self._gs, self.S, self._lq, self._W[W_LQD : W_LQD + 4], self._ldl)
+        preload_anchors_k(self._lq, load, self._ldl, self.lock_anchor, self.Xf, self._gains)
+
+    def _g_matrix(self) -> np.ndarray:
+        """G (10 x 4), Q' = G q', at the last loop closure."""
+        G = np.zeros((N_Q, 4))
+        for i in range(4):
+            G[ARM_Q[i], i] = 1.0
+        for j in range(3):
+            G[HOUSING_Q[j], j + 1], G[ROD_Q[j], j + 1] = self._gphi[j], self._gs[j]
+        return G
 
     def _close(self, x=None):
         x = self.x if x is None else x
@@ -263,12 +344,13 @@ class PinocchioPlant:
         u_arr = u if isinstance(u, np.ndarray) and u.dtype == np.float64 else np.asarray(u, dtype=np.float64)
         self.limited_mask = T.amplifier_k(u_arr, self.S, self._usat)
         x, K, W, S, Xf, C, h = self.x, self._k, self._W, self.S, self.Xf, self.C, self.h
+        anchor = self.lock_anchor
         Q, QD, model, data = self._Q, self._QD, self.model, self.data
         crba, nle = self.pin.crba, self.pin.nonLinearEffects
         start_k(x, W, C)
         for _ in range(self.substeps):
             for stage in range(4):
-                stage_k(stage, x, K, W, crba(model, data, Q), nle(model, data, Q, QD), S, Xf, C, h)
+                stage_k(stage, x, anchor, K, W, crba(model, data, Q), nle(model, data, Q, QD), S, Xf, C, h)
         motor_side_view_k(self.x, self._Q, self.S, self.encoder_view)
         self.u_applied[:] = self._usat
         self.cycles += 1
@@ -302,7 +384,7 @@ class PinocchioPlant:
         return np.array([p[0], p[1], p[2], self.x[1] + self.x[2] + self.x[3]])
 
     def energy(self) -> float:
-        """Kinetic (tree + rotors) + gravity + end-stop and transmission springs [J]."""
+        """Kinetic (tree + rotors) + gravity + end-stop, transmission and drive-lock springs [J]."""
         pin = self.pin
         self._close()
         Q, QD, S = self._Q, self._QD, self.S
@@ -319,6 +401,8 @@ class PinocchioPlant:
                 e += T.transmission_energy_k(i, self.x[8 + i] - Q[k], S)
             if S[T.NS * i + T.IND] > 0.0:
                 e += 0.5 * S[T.NS * i + T.IND] * self.x[16 + i] ** 2
+        lock_coordinates_k(self.x, Q, QD, self._gs, S, self._lq, self._W[W_LQD : W_LQD + 4], self._ldl)
+        e += lock_spring_energy_k(self._lq, self.lock_anchor, self._ldl, self.Xf, self._gains)
         return float(e)
 
     def reduced_terms(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
@@ -331,11 +415,7 @@ class PinocchioPlant:
         Mt = pin.crba(self.model, self.data, self._Q).copy()
         Mt = np.triu(Mt) + np.triu(Mt, 1).T
         b = pin.rnea(self.model, self.data, self._Q, self._QD, self._gamma).copy()
-        G = np.zeros((N_Q, 4))
-        for i in range(4):
-            G[ARM_Q[i], i] = 1.0
-        for j in range(3):
-            G[HOUSING_Q[j], j + 1], G[ROD_Q[j], j + 1] = self._gphi[j], self._gs[j]
+        G = self._g_matrix()
         for i in range(4):
             k = _LOAD[i]
             Mt[k, k] += self.S[T.NS * i + T.M_ROT]

@@ -101,6 +101,12 @@ def pack_true_plant(cfg: EmulatorConfig) -> tuple[np.ndarray, np.ndarray, RobotP
     x[X.STOP_K] = cfg.plant.end_stop_stiffness
     x[X.STOP_C] = cfg.plant.end_stop_damping
     x[X.VOLTAGE_LIMIT] = params.voltage_limit
+    pack_self_locking(cfg, x)
+    return P, x, params
+
+
+def pack_self_locking(cfg: EmulatorConfig, x: np.ndarray) -> None:
+    """The self-locking block of X from the scenario's ``self_locking`` section (both engines)."""
     sl = cfg.self_locking
     for i, (lam, phi) in enumerate(zip(screw_lead_angles(cfg), sl.friction_angle, strict=True)):
         x[X.LOCK_RAISE + i], x[X.LOCK_LOWER + i] = capacity_factors(lam, phi) if phi > 0.0 else (0.0, 0.0)
@@ -109,4 +115,3 @@ def pack_true_plant(cfg: EmulatorConfig) -> tuple[np.ndarray, np.ndarray, RobotP
     x[X.LOCK_K + 1 : X.LOCK_K + 4] = sl.screw_stiffness
     x[X.LOCK_C + 1 : X.LOCK_C + 4] = sl.screw_damping
     x[X.LOCK_ON] = 1.0 if sl.enabled else 0.0
-    return P, x, params
