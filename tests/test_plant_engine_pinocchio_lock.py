@@ -75,3 +75,18 @@ def test_engines_agree_with_the_drives_self_locking_in_both(cfgs):
     drive([native_off, pin_off])
     assert np.abs(native_off.x - pin_off.x[:8]).max() < 1e-9
     assert np.abs(native_off.x - native.x).max() > 1e-3  # the lock's friction changed the motion
+
+
+def test_a_lock_contact_too_stiff_for_the_motor_side_is_a_config_error(cfgs):
+    """On an elastic axis the lock's spring acts on the light motor side (the waist rotor, n^2 J_rot
+    = 0.2 kg m^2 at the joint), not on the whole joint inertia: 8e6 N m/rad rings at
+    sqrt(8e6 / 0.2) = 6.3e3 rad/s, h omega = 1.26 at h = 0.2 ms; 40 substeps (h = 25 us) are fine."""
+    from cpmctl.emulator import structural as T
+    from cpmctl.errors import ConfigError
+
+    cfg = cfgs["emulator-structural"]
+    stiff = dataclasses.replace(cfg, self_locking=dataclasses.replace(cfg.self_locking, worm_stiffness=8.0e6))
+    with pytest.raises(ConfigError, match=r"waist.*self-locking contact") as info:
+        T.check_transmission_stability(stiff)
+    assert info.value.key_path == "self_locking.worm_stiffness"
+    T.check_transmission_stability(dataclasses.replace(stiff, plant=dataclasses.replace(stiff.plant, substeps=40)))

@@ -180,13 +180,31 @@ def check_transmission_stability(cfg: EmulatorConfig) -> None:
         inv = inv_load[i] + 1.0 / S[base + M_ROT]
         key = "worm" if i == 0 else "screw"
         idx = "" if i == 0 else f"[{i - 1}]"
-        for what, value in ((f"{key}_stiffness", h * math.sqrt(S[base + K_TR] * inv)),
-                            (f"{key}_damping", h * S[base + C_TR] * inv)):
+        # the self-locking contact sits on the motor side (engine_pinocchio.lock_coordinates_k), in
+        # parallel to ground: by Weyl's inequality omega^2 <= k_tr (1/m_rot + 1/m_load) + k_lock / m_rot
+        k_lock, c_lock = _lock_contact(cfg, i)
+        for section, what, value in (
+            ("structure", f"{key}_stiffness{idx}", h * math.sqrt(S[base + K_TR] * inv)),
+            ("structure", f"{key}_damping{idx}", h * S[base + C_TR] * inv),
+            ("self_locking", f"{key}_stiffness", h * math.sqrt(k_lock / S[base + M_ROT])),
+            ("self_locking", f"{key}_damping", h * c_lock / S[base + M_ROT]),
+            ("structure", f"{key}_stiffness{idx}", h * math.sqrt(S[base + K_TR] * inv + k_lock / S[base + M_ROT])),
+            ("structure", f"{key}_damping{idx}", h * (S[base + C_TR] * inv + c_lock / S[base + M_ROT])),
+        ):
             if value > STABILITY_MARGIN:
-                raise ConfigError(cfg.source, f"structure.{what}{idx}",
+                raise ConfigError(cfg.source, f"{section}.{what}",
                                   f"{JOINTS[i]}: h x rate = {value:.3g} at the integrator step {h:.3g} s (arm-side "
-                                  f"inverse inertia up to {inv_load[i]:.3g}); must be <= {STABILITY_MARGIN:g}: "
+                                  f"inverse inertia up to {inv_load[i]:.3g}, with the self-locking contact on the "
+                                  f"motor side); must be <= {STABILITY_MARGIN:g}: "
                                   f"soften it or raise plant.substeps")
+
+
+def _lock_contact(cfg: EmulatorConfig, i: int) -> tuple[float, float]:
+    """(k, c) of axis i's self-locking contact on its motor side, load units; (0, 0) when off."""
+    sl = cfg.self_locking
+    if not sl.enabled:
+        return 0.0, 0.0
+    return (sl.worm_stiffness, sl.worm_damping) if i == 0 else (sl.screw_stiffness, sl.screw_damping)
 
 
 _LAYOUT = LAYOUT
