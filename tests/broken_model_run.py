@@ -63,6 +63,7 @@ def write_configs(tmp: Path) -> tuple[str, str]:
     (tmp / "cpm.yaml").write_text(yaml.safe_dump(cpm))
     ctl = yaml.safe_load((REPO / "config" / "controller.yaml").read_text())
     ctl["model"] = "cpm.yaml"
+    ctl["controllers"]["screw_friction"]["enabled"] = False  # the nominal scenario's drives are frictionless
     (tmp / "controller.yaml").write_text(yaml.safe_dump(ctl))
     emu = yaml.safe_load((REPO / "config" / "emulator-nominal.yaml").read_text())
     emu["plant"]["actuator_inertia"] = "varying"  # the same as averaged for massless actuators

@@ -9,9 +9,13 @@ reduced equations are the projection of the tree's (d'Alembert / Kane):
 
 with f the generalised forces on the tree: joint friction at q, motor (or transmission) force and
 end stops on each actuator's prismatic rod coordinate s, motor torque at the waist. Motors,
-transmissions and amplifier: :mod:`cpmctl.emulator.structural`. Nothing here imports
-:mod:`cpmctl.model`; :func:`cpmctl.emulator.true_params.true_params` only applies the scenario's
-scaling to the cpm.yaml parameters (the same true parameters both engines use).
+transmissions and amplifier: :mod:`cpmctl.emulator.structural`. Nothing here imports the model's
+dynamics (:mod:`cpmctl.model`); :func:`cpmctl.emulator.true_params.true_params` only applies the
+scenario's scaling to the cpm.yaml parameters (the same true parameters both engines use), and the
+self-locking drives are the native engine's plant-side law (:mod:`cpmctl.emulator.self_lock`) fed
+with this engine's own load: on the motor side of an elastic transmission (normal load: the
+contact force), at the joint of a rigid one (normal load: G^T rnea = C q' + G); the anchors
+(``lock_anchor``) are plant state, slid after each RK4 step (docs/plant-engines.md).
 
 State x (20,): [q (4) rad, q' (4), m (4) motor side in load units, m' (4), i (4) armature A].
 For a rigid axis m, m' are not states (kept equal to the load for the encoders); i is a state only
@@ -42,8 +46,8 @@ _LOAD = (ARM_Q[0], ROD_Q[0], ROD_Q[1], ROD_Q[2])  # load coordinate of axis i in
 
 @njit(cache=True)
 def plant_friction_k(qd, Xf, tau):
-    """The plant-side joint friction tau (4,) at q' (the native engine's law, one call: a new law such
-    as self-locking replaces this body only)."""
+    """The plant-side joint friction tau (4,) at q' (the native engine's law, one call; the
+    self-locking drives are added separately, in :func:`derivative_k`)."""
     joint_friction_k(qd, Xf, tau)
 
 
