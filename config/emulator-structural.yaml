@@ -6,7 +6,9 @@
 #   * 0.3 deg of backlash in the waist worm gear (mesh stiffness 1e4 N m/rad at the joint) and
 #     30 um of axial play in each lead-screw nut, with screw + nut + rod 2e7 N/m in series;
 #     the encoders sit on the MOTOR side of both (motor-shaft encoders), as on the CPM;
-#   * the amplifier's 12-bit PWM over +-24 V (11.7 mV steps) and a 0.2 V dead band.
+#   * the amplifier's 12-bit PWM over +-24 V (11.7 mV steps) and a 0.2 V dead band;
+#   * no self_locking section: the default, the CPM's self-locking worm and ACME screws; the lock
+#     sits on the motor side, in series behind the play and the compliance (docs/plant-engines.md).
 # The actuators' housings and rods are bodies of their own (their rotation and sliding included).
 
 description: "structural plant: the uncertain plant on the pinocchio engine, with motor L/R, backlash, nut play, compliance, PWM"
