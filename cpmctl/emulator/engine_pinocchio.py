@@ -85,10 +85,11 @@ def lock_coordinates_k(x, Q, QD, gs, S, lq, lqd, ldl):
 
 @njit(cache=True)
 def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv, tau, anchor, L, lq, lqd, ldl,
-                 ltau, gains, xdot):
+                 ltau, gains, ftr, xdot):
     """xdot (20,) at the stage state xs. In: Mt, crba's upper triangle; b, the tree's nonlinear
     effects C Q' + g at (Q, Q'). Both are overwritten (b becomes rnea(Q, Q', gamma) + motor terms).
-    Out besides xdot: L (4,), the self-locking drives' normal load; gains (2,4), their k and c."""
+    Out besides xdot: L (4,), the self-locking drives' normal load; gains (2,4), their k and c;
+    ftr (4,), the elastic transmissions' contact forces."""
     for a in range(N_Q):
         f[a] = 0.0
     plant_friction_k(xs[4:8], Xf, tau)
@@ -112,9 +113,9 @@ def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv
     # G^T rnea(Q, Q', gamma) = C q' + G of the joint (rigid axis) or the nut's / worm's contact force
     # F_tr (elastic axis: the lock sits on the motor side, in series behind the play and compliance)
     lock_coordinates_k(xs, Q, QD, gs, S, lq, lqd, ldl)
-    ftr = np.zeros(4)
     for i in range(4):
         k = _LOAD[i]
+        ftr[i] = 0.0
         if S[T.NS * i + T.ELASTIC] != 0.0:
             ftr[i] = T.transmission_force_k(i, xs[8 + i] - Q[k], xs[12 + i] - QD[k], S)
             L[i] = ftr[i]
@@ -170,7 +171,8 @@ def derivative_k(xs, usat, Mt, b, QD, Q, gphi, gs, gamma, S, Xf, f, Mr, rhs, piv
 W_XS, W_Q, W_QD, W_GAMMA, W_GPHI, W_GS, W_F, W_RHS, W_PIV, W_TAU, W_USAT, W_MR = (
     0, 20, 30, 40, 50, 53, 56, 66, 70, 74, 78, 82)
 W_LOAD, W_LQ, W_LQD, W_LDL, W_LTAU, W_GAINS = 98, 102, 106, 110, 113, 117  # the self-locking drives
-W_LEN = 125
+W_FTR = 125
+W_LEN = 129
 
 
 @njit(cache=True)
@@ -197,7 +199,8 @@ def stage_k(stage, x, anchor, K, W, Mt, nle, S, Xf, C, h):
     derivative_k(xs, W[W_USAT : W_USAT + 4], Mt, nle, QD, Q, gphi, gs, gamma, S, Xf, W[W_F : W_F + N_Q],
                  W[W_MR : W_MR + 16].reshape((4, 4)), W[W_RHS : W_RHS + 4], W[W_PIV : W_PIV + 4],
                  W[W_TAU : W_TAU + 4], anchor, W[W_LOAD : W_LOAD + 4], W[W_LQ : W_LQ + 4], W[W_LQD : W_LQD + 4],
-                 W[W_LDL : W_LDL + 3], W[W_LTAU : W_LTAU + 4], W[W_GAINS : W_GAINS + 8].reshape((2, 4)), K[stage])
+                 W[W_LDL : W_LDL + 3], W[W_LTAU : W_LTAU + 4], W[W_GAINS : W_GAINS + 8].reshape((2, 4)),
+                 W[W_FTR : W_FTR + 4], K[stage])
     if stage < 3:
         c = h if stage == 2 else 0.5 * h
         for i in range(STATE):
