@@ -15,7 +15,7 @@ import yaml
 from cpmctl.control import layout as L
 from cpmctl.control.runner import PathFollower
 from cpmctl.model.kinematics import inverse_kinematics_k
-from cpmctl.model.power_screw import add_screw_friction_k, capacity_factors
+from cpmctl.model.power_screw import add_screw_friction_blended_k, add_screw_friction_k, capacity_factors
 
 # The CPM's lead screws: 4 mm lead, 8 mm mean diameter, ACME (alpha = 14.5 deg), mu = 0.19.
 LEAD, DM, ALPHA, MU = 0.004, 0.008, math.radians(14.5), 0.19
@@ -80,7 +80,7 @@ def test_law_voltage_moves_by_a_inverse_tau_f(control, mode):
         control.controllers, screw_friction=dataclasses.replace(sf, enabled=False)))
     path = control.path("paper-fig3")
     m = control.model
-    raise_f, lower_f, _ = sf.factors()
+    raise_f, lower_f, *_ = sf.factors()
     rng = np.random.default_rng(3)
     checked = 0
     for _ in range(20):
@@ -101,6 +101,72 @@ def test_law_voltage_moves_by_a_inverse_tau_f(control, mode):
     assert checked >= 10
 
 
+def test_blended_direction_is_the_commanded_one_while_stuck_and_the_sliding_one_while_moving():
+    lam, phi = math.atan(LEAD / (math.pi * DM)), math.atan(MU / math.cos(ALPHA))
+    rf, lf = capacity_factors(lam, phi)
+    raise_f, lower_f = np.full(4, rf), np.full(4, lf)
+    load = np.array([10.0, 10.0, -4.0, 3.0])  # G_i [N m]
+    v_s = 1e-3
+    qc = np.array([-0.1, 0.1, 0.1, -0.1])  # commanded: the motion about to happen
+    # stuck (q' = 0): static friction opposes the motion the motor is about to start, so the motor
+    # must supply the new direction's full friction: raise where qc L > 0, lower where qc L < 0
+    bias = np.zeros(4)
+    add_screw_friction_blended_k(np.zeros(4), qc, load, raise_f, lower_f, v_s, bias)
+    np.testing.assert_allclose(bias, np.sign(qc) * np.abs(load) * np.where(qc * load > 0, rf, lf))
+    # sliding (|q'| >> v_s) against the command: kinetic friction opposes the actual sliding
+    qd = -qc
+    bias = np.zeros(4)
+    add_screw_friction_blended_k(qd, qc, load, raise_f, lower_f, v_s, bias)
+    ref = np.zeros(4)
+    add_screw_friction_k(qd, load, raise_f, lower_f, v_s, ref)
+    np.testing.assert_allclose(bias, ref, rtol=1e-12)
+    # in between, never more than the drive's capacity |L| f of either direction (|s| <= 1)
+    for v in np.linspace(-5 * v_s, 5 * v_s, 41):
+        bias = np.zeros(4)
+        add_screw_friction_blended_k(np.full(4, v), qc, load, raise_f, lower_f, v_s, bias)
+        assert np.all(np.abs(bias) <= np.abs(load) * rf * (1 + 1e-12))
+
+
+def test_blended_term_at_rest_pushes_along_the_path_direction_from_inverse_kinematics(control):
+    """At rest on the path, the blended term is tau_f of the joint motion that moving along the
+    circle at +eta_2^2ref needs: the sign of dq/d(arc) from finite differences of the closed-form
+    IK along sigma (17), independent of the law's J_phi. The measured-only term is 0 there."""
+    import dataclasses
+
+    sf = control.controllers.screw_friction
+    on = dataclasses.replace(control, controllers=dataclasses.replace(control.controllers, screw_friction=(
+        dataclasses.replace(sf, enabled=True, velocity_scale=1e-4, direction="blended"))))
+    meas = dataclasses.replace(control, controllers=dataclasses.replace(control.controllers, screw_friction=(
+        dataclasses.replace(sf, enabled=True, velocity_scale=1e-4, direction="measured"))))
+    off = dataclasses.replace(control, controllers=dataclasses.replace(
+        control.controllers, screw_friction=dataclasses.replace(sf, enabled=False)))
+    m = control.model
+    raise_f, lower_f, *_ = sf.factors()
+    checked = 0
+    for name in ("paper-fig3", "paper-fig4"):
+        path = control.path(name)
+        for arc in np.linspace(0.0, path.period, 13)[:-1]:
+            q, qp, qm = np.zeros(4), np.zeros(4), np.zeros(4)
+            h = 1e-5
+            for a, out in ((arc, q), (arc + h, qp), (arc - h, qm)):
+                assert inverse_kinematics_k(path.point(a), m.P, float(control.elbow_sign), out) == 0
+            dq_ds = (qp - qm) / (2 * h)
+            if np.any(np.abs(dq_ds) * 0.1 < 20 * 1e-4):  # a joint at its reversal: tanh not a sign
+                continue
+            zero = np.zeros(4)
+            fs = [PathFollower(m.P, path, c.tfl_gains("robust", speed_ref=0.1)) for c in (on, meas, off)]
+            flags = [f.step(q, zero, 0.0) for f in fs]
+            if any(fl & (L.F_SATURATED | L.F_ZERO_OUTPUT) for fl in flags):
+                continue
+            a, b, c = fs
+            np.testing.assert_allclose(b.u, c.u, rtol=1e-12, atol=1e-12)  # tanh(0) = 0: nothing at rest
+            G = m.bias_forces(q, zero)
+            tau_f = np.sign(dq_ds) * np.abs(G) * np.where(dq_ds * G > 0.0, raise_f, lower_f)
+            np.testing.assert_allclose(a.u - c.u, np.linalg.solve(m.input_matrix(q), tau_f), rtol=1e-6, atol=1e-9)
+            checked += 1
+    assert checked >= 6
+
+
 @pytest.mark.parametrize(
     "key, value, match",
     [
@@ -108,6 +174,7 @@ def test_law_voltage_moves_by_a_inverse_tau_f(control, mode):
         ("lead_angle", [0.0524, 0.1578, 0.1578], "must have shape 4"),
         ("efficiency", 0.4, "unknown key 'efficiency'"),
         ("velocity_scale", 0.0, "must be > 0"),
+        ("direction", "tangent", "measured"),
     ],
 )
 def test_bad_screw_friction_config_is_refused_naming_the_key(repo, tmp_path, key, value, match):

@@ -66,6 +66,24 @@ def test_numba_kernel_agrees_with_numpy_reference(control, mode, path_name):
     assert 0 < saturated < 60  # both branches of the saturation logic were exercised
 
 
+@pytest.mark.parametrize("direction", ["measured", "blended"])
+@pytest.mark.parametrize("path_name", ["paper-fig3", "paper-fig4"])
+def test_numba_kernel_agrees_with_numpy_reference_in_the_stick_band(control, path_name, direction):
+    """Joint rates ~v_s (the screw-friction term's tanh scale), where the blended direction mixes
+    the measured and the commanded q'_c = J_phi^-1 e_1 eta_2^2ref."""
+    path = control.path(path_name)
+    gains = control.tfl_gains("robust")
+    assert gains[L.G_SCREW_ON] == 1.0
+    gains[L.G_SCREW_DIR] = L.SCREW_DIRECTIONS[direction]
+    fast = PathFollower(control.model.P, path, gains)
+    ref = ReferenceFollower(control.model.P, path, gains)
+    for q, qd in random_states(control, path, 40, seed=12):
+        qd = qd * gains[L.G_SCREW_VSCALE] / 0.3
+        assert fast.step(q, qd, 1e-3) == ref.step(q, qd, 1e-3)
+        assert np.max(np.abs(fast.u - ref.u)) < 1e-9
+        assert np.max(np.abs(fast.diag - ref.diag)) < 1e-9
+
+
 def test_j_phi_and_djphi_qd_match_finite_differences(control):
     path = control.path("paper-fig4")
     P = control.model.P

@@ -17,6 +17,7 @@ import numpy as np
 
 from cpmctl.config.schema import between, each, ge, gt, param
 from cpmctl.control.gains import check_hurwitz, pack_pid_gains, pack_tfl_gains
+from cpmctl.control.layout import SCREW_DIRECTIONS
 from cpmctl.errors import ConfigError, GainError, PathError
 from cpmctl.model.power_screw import capacity_factors
 from cpmctl.paths.spec import CirclePath
@@ -126,16 +127,20 @@ class ScrewFrictionSection:
         doc="phi = atan(mu / cos(thread half-angle)); 0 = a frictionless drive",
     )
     velocity_scale: float = param(unit="rad/s", rule=gt(0), default=0.02, doc="sgn(q') ~ tanh(q' / this)")
+    direction: str = param(
+        default="measured", choices=tuple(SCREW_DIRECTIONS),
+        doc="measured: sgn(q'); blended: sgn(q') while sliding, the commanded J_phi^-1 e_1 eta_2^2ref while stuck",
+    )
 
     def _check(self, err: Err) -> None:
         for i, (lam, phi) in enumerate(zip(self.lead_angle, self.friction_angle, strict=True)):
             if lam + phi > math.radians(80.0):
                 err(f"friction_angle[{i}]", f"lead angle {lam:.4g} + friction angle {phi:.4g} rad exceeds 80 deg")
 
-    def factors(self) -> tuple[tuple[float, ...], tuple[float, ...], float]:
-        """(raise (4,), lower (4,), v_s) for pack_tfl_gains."""
+    def factors(self) -> tuple[tuple[float, ...], tuple[float, ...], float, str]:
+        """(raise (4,), lower (4,), v_s, direction) for pack_tfl_gains."""
         f = [capacity_factors(lam, phi) for lam, phi in zip(self.lead_angle, self.friction_angle, strict=True)]
-        return tuple(a for a, _ in f), tuple(b for _, b in f), self.velocity_scale
+        return tuple(a for a, _ in f), tuple(b for _, b in f), self.velocity_scale, self.direction
 
 
 @dataclass(frozen=True)

@@ -98,8 +98,8 @@ def pack_tfl_gains(
     K, K0, K1: 3x6; mu > 0 [||xi||]; kp [1/s], ki [1/s^2], integral_limit [m/s^2] of (24);
     speed_ref eta_2^2ref [m/s]; voltage_limit [V]; margin_floor on rcond_1(beta);
     centre_tolerance [m]; authority_floor on |dl/dq| [m/rad]. K and K + K0 must be Hurwitz.
-    screw_friction: None (the ideal transmission of (15)) or (raise (4,), lower (4,), v_s [rad/s]),
-    the factors of the thread-friction term (:mod:`cpmctl.model.power_screw`).
+    screw_friction: None (the ideal transmission of (15)) or (raise (4,), lower (4,), v_s [rad/s]
+    [, direction "measured" | "blended"]), the thread-friction term (:mod:`cpmctl.model.power_screw`).
     """
     K = _matrix(K, (3, 6), "K")
     K0 = _matrix(K0, (3, 6), "K0")
@@ -121,7 +121,10 @@ def pack_tfl_gains(
     g[L.G_CENTRE_TOL] = _scalar(centre_tolerance, "centre_tolerance", 0.0, strict=True)
     g[L.G_AUTH_FLOOR] = _scalar(authority_floor, "authority_floor", 0.0, strict=True)
     if screw_friction is not None:
-        raise_f, lower_f, v_s = screw_friction
+        raise_f, lower_f, v_s, *direction = screw_friction
+        direction = direction[0] if direction else "measured"
+        if direction not in L.SCREW_DIRECTIONS:
+            raise GainError(f"screw friction direction: one of {', '.join(L.SCREW_DIRECTIONS)}, got {direction!r}")
         for off, x, name in ((L.G_SCREW_RAISE, raise_f, "raise"), (L.G_SCREW_LOWER, lower_f, "lower")):
             a = _matrix(x, (4,), f"screw friction {name} factors")
             if np.any(a < 0):
@@ -129,6 +132,7 @@ def pack_tfl_gains(
             g[off : off + 4] = a
         g[L.G_SCREW_VSCALE] = _scalar(v_s, "screw friction velocity_scale", 0.0, strict=True)
         g[L.G_SCREW_ON] = 1.0
+        g[L.G_SCREW_DIR] = L.SCREW_DIRECTIONS[direction]
     return g
 
 

@@ -26,7 +26,12 @@ G_SCREW_ON = 64  # 1: add the drives' thread friction tau_f (cpmctl.model.power_
 G_SCREW_RAISE = 65  # (4) 1/eta_fwd - 1 per joint (waist worm, shoulder, elbow, wrist screws)
 G_SCREW_LOWER = 69  # (4) 1 - eta_back per joint
 G_SCREW_VSCALE = 73  # v_s of sgn(q') ~ tanh(q'/v_s) [rad/s]
-TFL_GAINS_LEN = 74
+G_SCREW_DIR = 74  # SCREW_DIR_MEASURED or SCREW_DIR_BLENDED: what keys the direction of tau_f
+TFL_GAINS_LEN = 75
+
+SCREW_DIR_MEASURED = 0.0  # sgn(q') ~ tanh(q'/v_s), the measured joint velocity
+SCREW_DIR_BLENDED = 1.0  # the measured one, and while it is ~0 the commanded q'_c = J_phi^-1 e_1 eta_2^2ref
+SCREW_DIRECTIONS = {"measured": SCREW_DIR_MEASURED, "blended": SCREW_DIR_BLENDED}  # config name -> code
 
 MODE_STATE_FEEDBACK = 0.0  # v_perp = K xi
 MODE_ROBUST = 1.0  # v_perp = (27)

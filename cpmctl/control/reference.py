@@ -148,6 +148,14 @@ class ReferenceFollower:
         if g[L.G_SCREW_ON] != 0.0:  # the drives' thread friction (power_screw), load L = G(q)
             Gq = model_terms(q, np.zeros(4), self.P)[1]  # at q' = 0, C~ q' + G = G
             s = np.tanh(qd / g[L.G_SCREW_VSCALE])
+            if g[L.G_SCREW_DIR] == L.SCREW_DIR_BLENDED:  # commanded q'_c = J_phi^-1 e_1 eta_2^2ref
+                try:
+                    qc = np.linalg.solve(Jphi, np.array([g[L.G_SPEED_REF], 0.0, 0.0, 0.0]))
+                except np.linalg.LinAlgError:
+                    qc = np.zeros(4)
+                if not np.all(np.isfinite(qc)):
+                    qc = np.zeros(4)
+                s = s + (1.0 - np.abs(s)) * np.tanh(qc / g[L.G_SCREW_VSCALE])
             rf, lf = g[L.G_SCREW_RAISE : L.G_SCREW_RAISE + 4], g[L.G_SCREW_LOWER : L.G_SCREW_LOWER + 4]
             f = np.where(s * Gq > 0.0, rf, lf)
             bias = bias + s * np.abs(Gq) * f

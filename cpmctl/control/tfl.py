@@ -51,14 +51,17 @@ from cpmctl.control.layout import (
     G_AUTH_FLOOR,
     G_CENTRE_TOL,
     G_MARGIN_FLOOR,
+    G_SCREW_DIR,
     G_SCREW_LOWER,
     G_SCREW_ON,
     G_SCREW_RAISE,
     G_SCREW_VSCALE,
+    G_SPEED_REF,
     G_VLIM,
     S_ARC,
     S_PI_PREV,
     S_STARTED,
+    SCREW_DIR_BLENDED,
     W_A,
     W_ACT,
     W_ALPHA,
@@ -90,7 +93,7 @@ from cpmctl.control.linalg import copy_matrix_k, lu_factor_k, lu_inverse_k, lu_s
 from cpmctl.control.outer import integrate_tangential_k, speed_error_k, tangential_pi_k, transversal_k
 from cpmctl.model.dynamics import combined_model_k
 from cpmctl.model.kinematics import output_jacobian_dot_qd_k, output_jacobian_k, wrist_output_k
-from cpmctl.model.power_screw import add_screw_friction_k
+from cpmctl.model.power_screw import add_screw_friction_blended_k, add_screw_friction_k
 from cpmctl.paths.kernels import path_eval_k
 from cpmctl.paths.layout import INFO_DISTANCE, INFO_PERIOD, INFO_REGULARITY, PATH_OK, PATH_UNKNOWN_KIND
 
@@ -183,13 +186,30 @@ def decoupling_k(q, qd, P, gains, work):
     A = m4(work, W_A)
     act = work[W_ACT : W_ACT + 9].reshape((3, 3))
     combined_model_k(q, qd, P, M, bias, A, work[W_DD : W_DD + 64].reshape((4, 4, 4)), work[W_G : W_G + 4], act)
-    if gains[G_SCREW_ON] != 0.0:  # load L = G(q), left in work[W_G] by combined_model_k
-        add_screw_friction_k(qd, work[W_G : W_G + 4], gains[G_SCREW_RAISE : G_SCREW_RAISE + 4],
-                             gains[G_SCREW_LOWER : G_SCREW_LOWER + 4], gains[G_SCREW_VSCALE], bias)
     lu = m4(work, W_LU)
     piv = work[W_PIV : W_PIV + 4]
     rhs = work[W_RHS : W_RHS + 4]
     tmp = work[W_TMP : W_TMP + 4]
+    if gains[G_SCREW_ON] != 0.0:  # load L = G(q), left in work[W_G] by combined_model_k
+        rf = gains[G_SCREW_RAISE : G_SCREW_RAISE + 4]
+        lf = gains[G_SCREW_LOWER : G_SCREW_LOWER + 4]
+        if gains[G_SCREW_DIR] == SCREW_DIR_BLENDED:
+            # commanded q'_c = J_phi^-1 e_1 eta_2^2ref (the motion on the path at the reference
+            # speed, (20)); 0 where J_phi is singular, which leaves the measured direction
+            qc = work[W_W : W_W + 4]  # W_W is free until w = M^-1 (-bias) below
+            copy_matrix_k(m4(work, W_JPHI), lu, 4)
+            for i in range(4):
+                rhs[i] = 0.0
+                qc[i] = 0.0
+            rhs[0] = gains[G_SPEED_REF]
+            if lu_factor_k(lu, piv, 4):
+                lu_solve_k(lu, piv, rhs, qc, 4)
+            if not all_finite_k(qc, 4):
+                for i in range(4):
+                    qc[i] = 0.0
+            add_screw_friction_blended_k(qd, qc, work[W_G : W_G + 4], rf, lf, gains[G_SCREW_VSCALE], bias)
+        else:
+            add_screw_friction_k(qd, work[W_G : W_G + 4], rf, lf, gains[G_SCREW_VSCALE], bias)
     X = m4(work, W_X)
     w = work[W_W : W_W + 4]
     copy_matrix_k(M, lu, 4)

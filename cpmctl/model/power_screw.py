@@ -18,6 +18,21 @@ the load torque L_i adds
 to the torque the motor must supply: M q'' + C~ q' + G + tau_f = A u. The controller's term
 (:func:`add_screw_friction_k`) takes L = G(q), the gravity load (the Coriolis part of the load
 is ~0.2 % of it at the paper's 0.1 m/s), and sgn regularised as tanh(q'/v_s).
+
+Which direction (:func:`add_screw_friction_blended_k`). Kinetic friction opposes the sliding that
+takes place, so tau_f takes the sign of q_i'. At a reversal, though, q_i' passes through 0 and a
+self-locking joint sticks there: the lock holds any torque within +-|L_i| f (the stick band), and
+the joint only breaks away once the motor supplies the full friction of the *new* direction. A
+term keyed on the measured q_i' is ~0 through that band (tanh(0) = 0), so the law supplies nothing
+until the tracking error has grown enough to push the joint through. The motion that is about to
+happen is known to the law: on the path (xi = 0) at the reference arc speed the joints move with
+q'_c = J_phi^-1 [eta_2^2ref, 0, 0, 0]^T (J_phi q' = [L_f pi, L_f phi_1..3] of (20)). The blended
+direction takes the measured sign while the joint slides and the commanded one while it sticks:
+
+    s_i = t_m + (1 - |t_m|) t_c,    t_m = tanh(q_i'/v_s),  t_c = tanh(q'_c,i/v_s),
+
+so |s_i| <= 1, s_i = sgn(q_i') once |q_i'| >> v_s (the friction of the actual sliding), and
+s_i = sgn(q'_c,i) at q_i' = 0 (the friction the commanded motion has to overcome to start).
 """
 
 from __future__ import annotations
@@ -46,5 +61,16 @@ def add_screw_friction_k(qd, load, raise_f, lower_f, v_scale, bias):
     """bias[i] += tau_f,i of the formula above, sgn(q_i') ~ tanh(q_i' / v_scale) [rad/s]."""
     for i in range(4):
         s = math.tanh(qd[i] / v_scale)
+        f = raise_f[i] if s * load[i] > 0.0 else lower_f[i]
+        bias[i] += s * abs(load[i]) * f
+
+
+@njit(cache=True)
+def add_screw_friction_blended_k(qd, qc, load, raise_f, lower_f, v_scale, bias):
+    """bias[i] += tau_f,i with the blended direction s_i = t_m + (1 - |t_m|) t_c of the module doc,
+    t_m = tanh(q_i'/v_s) of the measured, t_c = tanh(qc_i/v_s) of the commanded joint velocity."""
+    for i in range(4):
+        tm = math.tanh(qd[i] / v_scale)
+        s = tm + (1.0 - abs(tm)) * math.tanh(qc[i] / v_scale)
         f = raise_f[i] if s * load[i] > 0.0 else lower_f[i]
         bias[i] += s * abs(load[i]) * f
