@@ -88,13 +88,18 @@ controllers:
   # (lambda = atan(lead / (pi d_m)) = 0.1578 rad), ACME bronze nut mu = 0.19 (phi = atan(0.19 /
   # cos 14.5 deg) = 0.192 rad); 100:1 single-start worm lambda = 0.0524, mu = 0.1 (phi = 0.0995).
   # sgn(q') ~ tanh(q'/v_s), v_s = 0.005 rad/s (0.3 mm/s of extension at l' = 0.06 m/rad, a sixth of
-  # the 2 mm/s one-count step of the velocity estimate); a joint that sticks reads q' = 0 and gets no
-  # term (the lock holds it). Both Fig. 3 runs use it (one model). enabled: false = the ideal (15).
+  # the 2 mm/s one-count step of the velocity estimate). direction: blended keys sgn on the measured
+  # q' while a joint slides and, while it sticks (q' ~ 0, at each reversal), on the commanded
+  # q'_c = J_phi^-1 e_1 eta_2^2ref, the path's joint motion at the reference speed: static friction
+  # opposes the motion about to start, so the law supplies the new direction's break-away friction
+  # instead of 0 (measured: the term is 0 until the lock gives). Both Fig. 3 runs use it (one
+  # model). enabled: false = the ideal (15).
   screw_friction:
     enabled: true
     lead_angle: [0.0524, 0.1578, 0.1578, 0.1578]       # rad, [waist worm, shoulder, elbow, wrist]
     friction_angle: [0.0995, 0.192, 0.192, 0.192]      # rad
     velocity_scale: 0.005                              # rad/s
+    direction: blended                                 # measured | blended
   # Independent-joint PID trajectory tracking (baseline, Sec. V), joints waist, shoulder, elbow, wrist.
   pid:
     Kp: [200.0, 1200.0, 940.0, 680.0]      # V/rad
