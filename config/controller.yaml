@@ -157,9 +157,15 @@ estimator:
   # equations (13), K V / B) is 0.102 m/s of extension and 4.8 rad/s at the waist; x2.5 covers a
   # gravity load that helps (<= 1.6 V of 24) and the model's uncertainty (B / K up to 40 % off).
   # The loader refuses values outside 2..20 x the top speed. The rate uses the real time between
-  # the commands the two samples answer, so a stall of the daemon does not inflate it.
-  max_extension_rate: 0.25     # m/s (2.5 x 0.102): 0.25 mm per 1 ms sample
-  max_waist_rate: 12.0         # rad/s, joint (2.5 x 4.8)
+  # the WRITES of the commands the two samples answer, so a stall of the daemon does not inflate
+  # it; but the firmware samples when a command ARRIVES, and the delay between write and arrival
+  # varies with the link: on the emulator's pty, with the emulator process scheduled on a 2-core
+  # host, an idle-machine soak (`cpmctl bench --only soak`) read 0.285 m/s at the elbow during
+  # normal motion (2.8 x the top speed, a sample ~3 periods later than its write). So x5: a
+  # glitch worth catching (a miscount, a bad frame) is >= 0.5 mm in one 1 ms sample. The schema
+  # default (cpmctl/config/runtime.py) keeps the strict x2.5, which the tests exercise.
+  max_extension_rate: 0.5      # m/s (~5 x 0.102): 0.5 mm per 1 ms sample
+  max_waist_rate: 24.0         # rad/s, joint (5 x 4.8)
 
 safety:
   # Encoder data older than stale_timeout is ENCODER_STALE (0 V, latched) while a mode drives the
@@ -235,7 +241,7 @@ approach:                      # approach governor (docs/approach.md): a path st
   max_wrist_speed: 0.15        # m/s of the wrist point, planned (tracking adds a few %)
   max_joint_velocity: [0.5, 0.5, 0.5, 0.5]        # rad/s: 1/6 of the waist plausibility bound
                                # (3 rad/s); an actuator moves |dl/dq| <= ~0.075 m/rad, so 0.5 rad/s
-                               # is <= ~0.04 m/s of extension, 1/6 of its 0.25 m/s bound
+                               # is <= ~0.04 m/s of extension, 1/12 of its 0.5 m/s bound
   max_joint_acceleration: [1.0, 1.0, 1.0, 1.0]    # rad/s^2: 0.5 rad/s reached in ~0.8 s of blend
   handover_distance: 0.002     # m: path following takes over once the wrist is this close to the path
                                # (< capture_distance: the law then starts as from a near start)
