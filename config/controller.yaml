@@ -239,8 +239,8 @@ approach:                      # approach governor (docs/approach.md): a path st
                                # 227 mm/s with 109 saturated cycles from the Fig. 3 start (22 mm);
                                # from the rest pose to Fig. 4 (640 mm): 2.64 rad/s at the waist
   max_wrist_speed: 0.15        # m/s of the wrist point, planned (tracking adds a few %)
-  max_joint_velocity: [0.5, 0.5, 0.5, 0.5]        # rad/s: 1/6 of the waist plausibility bound
-                               # (3 rad/s); an actuator moves |dl/dq| <= ~0.075 m/rad, so 0.5 rad/s
+  max_joint_velocity: [0.5, 0.5, 0.5, 0.5]        # rad/s: 1/48 of the waist plausibility bound
+                               # (24 rad/s); an actuator moves |dl/dq| <= ~0.075 m/rad, so 0.5 rad/s
                                # is <= ~0.04 m/s of extension, 1/12 of its 0.5 m/s bound
   max_joint_acceleration: [1.0, 1.0, 1.0, 1.0]    # rad/s^2: 0.5 rad/s reached in ~0.8 s of blend
   handover_distance: 0.002     # m: path following takes over once the wrist is this close to the path
