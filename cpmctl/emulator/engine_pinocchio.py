@@ -36,7 +36,7 @@ from cpmctl.emulator.friction import joint_friction_k
 from cpmctl.emulator.pin_chain import ARM_Q, HOUSING_Q, N_Q, ROD_Q, build_chain, import_pinocchio, wrist_point
 from cpmctl.emulator.pin_constraint import PER_ACT, loop_closure_k
 from cpmctl.emulator.self_lock import add_lock_torque_k, lock_spring_energy_k, preload_anchors_k, slide_anchors_k
-from cpmctl.emulator.true_params import pack_self_locking, true_params
+from cpmctl.emulator.true_params import pack_friction, pack_self_locking, true_params
 from cpmctl.errors import ModelError
 
 STATE = 20
@@ -231,12 +231,7 @@ def motor_side_view_k(x, Q, S, meas):
 def friction_vector(cfg: EmulatorConfig) -> np.ndarray:
     """The friction and self-locking blocks of the plant's X vector (:mod:`cpmctl.emulator.plant_layout`)."""
     Xf = np.zeros(X.X_LEN)
-    fr = cfg.friction
-    Xf[X.F_COULOMB : X.F_COULOMB + 4] = fr.coulomb
-    Xf[X.F_STATIC : X.F_STATIC + 4] = fr.static
-    Xf[X.V_STRIBECK : X.V_STRIBECK + 4] = fr.stribeck_velocity
-    Xf[X.B_VISCOUS : X.B_VISCOUS + 4] = fr.viscous
-    Xf[X.V_STICK : X.V_STICK + 4] = fr.stick_velocity
+    pack_friction(cfg, Xf)
     pack_self_locking(cfg, Xf)
     return Xf
 

@@ -37,6 +37,7 @@ from numba import njit
 
 from cpmctl.config.emulator import EmulatorConfig
 from cpmctl.config.robot import ACTUATORS, JOINTS, RobotParams
+from cpmctl.emulator.amplifier import clip_voltages_k
 from cpmctl.errors import ConfigError
 
 # per-axis block of S
@@ -218,21 +219,11 @@ def layout_seen_k():
 @njit(cache=True)
 def amplifier_k(u, S, out):
     """out = what the H-bridge applies for commands u; returns the clip mask (bit i: limited or NaN)."""
-    lim = S[V_LIM]
+    mask = clip_voltages_k(u, S[V_LIM], out)
     step = S[PWM_STEP]
     db = S[PWM_DB]
-    mask = 0
     for i in range(4):
-        v = u[i]
-        if not v == v:
-            v = 0.0
-            mask |= 1 << i
-        elif v > lim:
-            v = lim
-            mask |= 1 << i
-        elif v < -lim:
-            v = -lim
-            mask |= 1 << i
+        v = out[i]
         if abs(v) < db:
             v = 0.0
         if step > 0.0:

@@ -32,6 +32,7 @@ from numba import njit
 from cpmctl.control.linalg import lu_factor_k, lu_solve_k
 from cpmctl.emulator import plant_layout as X
 from cpmctl.emulator.actuator_motion import add_actuator_pi_and_partial_k
+from cpmctl.emulator.amplifier import clip_voltages_k
 from cpmctl.emulator.friction import end_stop_energy_k, end_stop_torque_k, joint_friction_k
 from cpmctl.emulator.self_lock import add_lock_torque_k, lock_spring_energy_k, slide_anchors_k
 from cpmctl.model import layout as L
@@ -146,21 +147,7 @@ def terms_k(q, qd, P, Xp, w):
 @njit(cache=True)
 def saturate_k(u, Xp, out):
     """out = u clipped to +-voltage limit; returns a bit mask of the clipped axes."""
-    lim = Xp[X.VOLTAGE_LIMIT]
-    mask = 0
-    for i in range(4):
-        v = u[i]
-        if not v == v:  # NaN: the amplifier has nothing to apply
-            v = 0.0
-            mask |= 1 << i
-        elif v > lim:
-            v = lim
-            mask |= 1 << i
-        elif v < -lim:
-            v = -lim
-            mask |= 1 << i
-        out[i] = v
-    return mask
+    return clip_voltages_k(u, Xp[X.VOLTAGE_LIMIT], out)
 
 
 @njit(cache=True)

@@ -92,17 +92,22 @@ def pack_true_plant(cfg: EmulatorConfig) -> tuple[np.ndarray, np.ndarray, RobotP
         x[X.M_HOUSING : X.M_HOUSING + 3] = m_housing
         x[X.M_ROD : X.M_ROD + 3] = m_rod
         x[X.VARYING] = 1.0
+    pack_friction(cfg, x)
+    x[X.STOP_K] = cfg.plant.end_stop_stiffness
+    x[X.STOP_C] = cfg.plant.end_stop_damping
+    x[X.VOLTAGE_LIMIT] = params.voltage_limit
+    pack_self_locking(cfg, x)
+    return P, x, params
+
+
+def pack_friction(cfg: EmulatorConfig, x: np.ndarray) -> None:
+    """The joint-friction block of X from the scenario's ``friction`` section (both engines)."""
     f = cfg.friction
     x[X.F_COULOMB : X.F_COULOMB + 4] = f.coulomb
     x[X.F_STATIC : X.F_STATIC + 4] = f.static
     x[X.V_STRIBECK : X.V_STRIBECK + 4] = f.stribeck_velocity
     x[X.B_VISCOUS : X.B_VISCOUS + 4] = f.viscous
     x[X.V_STICK : X.V_STICK + 4] = f.stick_velocity
-    x[X.STOP_K] = cfg.plant.end_stop_stiffness
-    x[X.STOP_C] = cfg.plant.end_stop_damping
-    x[X.VOLTAGE_LIMIT] = params.voltage_limit
-    pack_self_locking(cfg, x)
-    return P, x, params
 
 
 def pack_self_locking(cfg: EmulatorConfig, x: np.ndarray) -> None:
