@@ -6,7 +6,7 @@ model: cpm.yaml          # the nominal model the controller believes (relative t
 
 # Paths: circles (16)-(19). frame = the circle's axes in the output frame {Y1, Y2, Y3}; it must be
 # orthonormal and right-handed (Y_c3 = Y_c1 x Y_c2). NOTE the paper's Fig. 3 caption prints
-# Y_c3 = [0 1 0], which is left-handed; the right-handed normal is [0 -1 0] (MODEL_NOTES item 3).
+# Y_c3 = [0 1 0], which is left-handed; the right-handed normal is [0 -1 0] (docs/paper-corrections.md#fig-3-frame).
 paths:
   paper-fig3:            # vertical circle: robust vs state feedback
     kind: circle

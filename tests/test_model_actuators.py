@@ -50,7 +50,7 @@ def test_derivatives_match_finite_differences(model):
 
 
 def test_virtual_work_torque_map(model):
-    """tau = F dl/dq: power in = power out, F d' = tau q' (MODEL_NOTES item 1: the factor a_i)."""
+    """tau = F dl/dq: power in = power out, F d' = tau q' (docs/paper-corrections.md#torque-map: the factor a_i)."""
     q = joint_samples(model)[17]
     dl, _ = model.actuator_extension_derivatives(q)
     for i, name in enumerate(ACTUATORS):

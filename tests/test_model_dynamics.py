@@ -157,7 +157,7 @@ def test_stroke_average_matches_point_mass_sum(model):
 
 
 def test_input_matrix_is_motor_gain_times_lever(model):
-    """A_11 = r_1 K_1 and A_ii = r_i rho_i K_i l_i' (MODEL_NOTES item 2): the static torque per volt."""
+    """A_11 = r_1 K_1 and A_ii = r_i rho_i K_i l_i' (docs/model.md#combined-model): the static torque per volt."""
     q = np.array([0.1, 0.5, -1.5, 1.1])
     A = model.input_matrix(q)
     P = model.P

@@ -11,7 +11,7 @@ import pytest
 from cpmctl.model.kinematics import inverse_kinematics_k, output_jacobian_dot_qd_k
 
 CIRCLES = {
-    # MODEL_NOTES: Fig. 3 vertical circle (right-handed frame), Fig. 4 horizontal circle.
+    # Fig. 3 vertical circle (right-handed: docs/paper-corrections.md#fig-3-frame), Fig. 4 horizontal.
     "paper-fig3": (np.array([0.5, 0.0, 0.0]), np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], float).T),
     "paper-fig4": (np.array([0.0, 0.5, 0.1]), np.eye(3)),
 }

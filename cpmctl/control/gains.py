@@ -2,9 +2,9 @@
 
 The transversal subsystem of (23) is xi' = A_perp xi + B_perp v_perp with
 A_perp = diag(A_1, A_2, A_3), A_i = [[0, 1], [0, 0]] and B_perp = diag(B_1, B_2, B_3),
-B_i = [0; 1] (MODEL_NOTES item 4: B is [0; 1], not the printed [1; 1]). K, K0, K1 are 3x6
-(item 6). :func:`check_hurwitz` refuses any K whose closed loop A_perp + B_perp K has an
-eigenvalue with real part >= 0, naming it.
+B_i = [0; 1] (as printed; B_parallel is [0; 1] too: docs/paper-corrections.md#b-parallel).
+K, K0, K1 are 3x6 (docs/paper-corrections.md#dimensions-of-27). :func:`check_hurwitz` refuses
+any K whose closed loop A_perp + B_perp K has an eigenvalue with real part >= 0, naming it.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
 * Transversal: state feedback v_perp = K xi, or the robust Lyapunov redesign (27)
       v_perp = (K + K0) xi + K1 xi / ||xi||          for ||xi|| >= mu
       v_perp = (K + K0) xi + K2 ||xi|| xi            for ||xi|| <  mu,   K2 = K1 / mu^2,
-  with K, K0, K1 in R^{3x6} (MODEL_NOTES item 6). K2 = K1 / mu^2 by construction, so the law
+  with K, K0, K1 in R^{3x6} (docs/paper-corrections.md#dimensions-of-27). K2 = K1 / mu^2 by construction, so the law
   is continuous at ||xi|| = mu (both branches give K1 xi / mu there).
 """
 

@@ -4,7 +4,7 @@
   s_ref = r theta, advancing at eta_2^2ref, so that any curve parametrised by arc length fits.
   y_ref  = sigma(s_ref)                                   (17)
   q_ref  = IK(y_ref), closed form, one fixed elbow branch sign(q3) = gains[PG_ELBOW]
-  q'_ref = J^-1(q_ref) d sigma/dt,  d sigma/dt = (d sigma / d arc) eta_2^2ref    (MODEL_NOTES item 8)
+  q'_ref = J^-1(q_ref) d sigma/dt,  d sigma/dt = (d sigma / d arc) eta_2^2ref    (docs/model.md#pid-reference)
   u_i    = Kp_i (q_ref,i - q_i) + Kd_i (q'_ref,i - q'_i) + Ki_i integral(q_ref,i - q_i) dt
 
 The integral of each joint is clamped to |Ki_i integral_i| <= integral_limit and frozen while

@@ -5,7 +5,7 @@ full Hessian matrices of phi instead of the kernel's closed-form contractions, a
 formed with ``np.linalg.solve(M, .)`` and u with ``np.linalg.solve(beta, .)`` (22), the robust law
 (27) as a matrix expression. The rigid-body terms D, dD/dq, G run as plain Python through the
 generated code's ``.py_func``; the Christoffel contraction and the motor terms of (15)
-(MODEL_NOTES item 2) are re-derived here in NumPy. Tests assert that both implementations agree.
+(docs/model.md#combined-model) are re-derived here in NumPy. Tests assert that both implementations agree.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def model_terms(q: np.ndarray, qd: np.ndarray, P: np.ndarray):
         th = q[j] + P[ML.act_index(k, ML.ACT_BETA)]
         ah = a_k * h_k
         length = math.sqrt(a_k**2 + h_k**2 - 2 * ah * math.cos(th))
-        dl = ah * math.sin(th) / length  # l' (MODEL_NOTES item 1)
+        dl = ah * math.sin(th) / length  # l' (docs/model.md#actuator-maps)
         ddl = (ah * math.cos(th) - dl * dl) / length
         rr = mot(j, ML.MOT_R) * mot(j, ML.MOT_RHO)
         M[j, j] += rr * mot(j, ML.MOT_JM) * dl * dl

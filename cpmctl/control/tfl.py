@@ -4,7 +4,7 @@ With the virtual output phi(q) = col(pi o h, s o h) (7), phi = [pi, s1, s2, s3]:
 
   J_phi      = (d phi/d y) J_h                                   (chain rule)
   dJ_phi q'  = (d phi/d y) (J_h' q') + (y'^T Hess(phi_k) y')_k,    y' = J_h q'
-  alpha      = J_phi M^-1 (-C~ q' - G) + dJ_phi q'               (22), MODEL_NOTES item 7
+  alpha      = J_phi M^-1 (-C~ q' - G) + dJ_phi q'               (22), docs/model.md#lie-derivatives
   beta       = J_phi M^-1 A
   u          = beta^-1 (-alpha + v),   v = [v_par, v_perp]        (22)
 

@@ -11,7 +11,7 @@ effective inertia, must stay well inside RK4's stability interval at the step h
 (:mod:`cpmctl.emulator.stability` checks it when a scenario is loaded).
 
 End stops: a stiff spring-damper on the actuator extension d outside the stroke [d_min, d_max],
-acting on the joint through tau = F l'(q) (virtual work, MODEL_NOTES item 1). The damper never
+acting on the joint through tau = F l'(q) (virtual work, docs/model.md#torque-map). The damper never
 pulls (the force is clipped at zero), so contact also only removes energy besides the spring's
 stored 1/2 k delta^2.
 """

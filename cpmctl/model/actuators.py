@@ -1,11 +1,12 @@
 """Linear-actuator maps of paper (14) and their derivatives.
 
 d_i = l_i(q_i) = sqrt(a^2 + h^2 - 2 a h cos(q_i + beta_i)) - L_i          (14)
-l'  = a h sin(q + beta) / (L + d)                                          (MODEL_NOTES item 1)
+l'  = a h sin(q + beta) / (L + d)                             (docs/model.md#actuator-maps)
 l'' = (a h cos(q + beta) - l'^2) / (L + d)
 l^-1(d) = acos((a^2 + h^2 - (L + d)^2) / (2 a h)) - beta,  on the branch q + beta in (0, pi).
 
-By virtual work the joint torque is tau_i = F_i l_i'(q_i) (the paper's zeta_i drops the a_i).
+By virtual work the joint torque is tau_i = F_i l_i'(q_i) (the paper's zeta_i drops the a_i:
+docs/paper-corrections.md#torque-map).
 Kernels only; range checks live in the Python wrapper :class:`cpmctl.model.RobotModel`.
 """
 

@@ -1,4 +1,4 @@
-"""Combined manipulator + motor model, paper (15), derived correctly (MODEL_NOTES items 1-2):
+"""Combined manipulator + motor model, paper (15), derived correctly (docs/model.md#combined-model):
 
     M(q) q'' + C~(q, q') q' + G(q) = A(q) u
 

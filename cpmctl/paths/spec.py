@@ -1,6 +1,6 @@
 """Validated path definitions and their packing into ``(kind, params)`` for the kernels.
 
-:class:`CirclePath` checks what the paper assumes but does not enforce (MODEL_NOTES item 3):
+:class:`CirclePath` checks what the paper assumes but does not enforce (docs/paper-corrections.md#fig-3-frame):
 the frame [Y_c1 Y_c2 Y_c3] must be orthonormal AND right-handed (Y_c3 = Y_c1 x Y_c2, det +1).
 A frame that is not is refused with a :class:`~cpmctl.errors.PathError` naming the path and the
 defect; it is never "fixed" silently (the paper's Fig. 3 caption frame is left-handed).
