@@ -52,9 +52,9 @@ PG_SPEED_REF = 13  # eta_2^2ref [m/s]: the reference advances at d arc/dt = this
 PG_VLIM = 14  # [V]
 PG_ELBOW = 15  # elbow branch of the inverse kinematics, sign(q3): +1 or -1
 PG_MARGIN_FLOOR = 16  # singular when rcond_1(J(q_ref)) < this
-PG_CENTRE_TOL = 17  # [m], for the xi/eta diagnostics only
-PG_AUTH_FLOOR = 18  # [m/rad]
-PID_GAINS_LEN = 20
+PG_CENTRE_TOL = 17  # [m]: s_ref may start at pi(h(q)) only this far from the circle's axis
+PG_AUTH_FLOOR = 18  # [m/rad]: u = 0 when some |dl_i/dq_i| at the measured q is below this
+PID_GAINS_LEN = 19
 
 # --- PID state --------------------------------------------------------------------------------
 PS_ARC_REF = 0  # reference arc position s_ref [m] (theta = s_ref / r for a circle)

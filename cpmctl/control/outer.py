@@ -29,6 +29,7 @@ from cpmctl.control.layout import (
     MODE_ROBUST,
     S_INTEGRAL,
 )
+from cpmctl.control.saturation import clamp_integral_k
 
 
 @njit(cache=True)
@@ -46,15 +47,7 @@ def tangential_pi_k(speed, state, gains):
 @njit(cache=True)
 def integrate_tangential_k(state, gains, err, dt):
     """integral += err dt, clamped to |Ki * integral| <= integral_limit."""
-    s = state[S_INTEGRAL] + err * dt
-    ki = gains[G_KI_T]
-    if ki > 0.0:
-        lim = gains[G_ILIM_T] / ki
-        if s > lim:
-            s = lim
-        elif s < -lim:
-            s = -lim
-    state[S_INTEGRAL] = s
+    state[S_INTEGRAL] = clamp_integral_k(state[S_INTEGRAL] + err * dt, gains[G_KI_T], gains[G_ILIM_T])
 
 
 @njit(cache=True)

@@ -11,7 +11,10 @@ The integral of each joint is clamped to |Ki_i integral_i| <= integral_limit and
 u_i is clipped in the direction of its error (conditional integration). The same xi / eta
 diagnostics as the path follower are computed from the measured q, q', so runs are comparable.
 u = 0 is output when the reference is out of reach (F_IK), when J(q_ref) is near singular
-(rcond_1 below the floor, F_SINGULAR) or on non-finite values.
+(rcond_1 below the floor, F_SINGULAR), when an actuator has lost authority at the measured q
+(|dl/dq| below the floor, F_AUTHORITY, as the path follower), when the reference has to start
+from the projection pi(h(q)) closer than the centre tolerance to the circle's axis (F_CENTRE),
+or on non-finite values.
 """
 
 from __future__ import annotations
@@ -27,11 +30,15 @@ from cpmctl.control.layout import (
     D_U_RAW,
     D_XI,
     D_XI_NORM,
+    F_AUTHORITY,
+    F_CENTRE,
     F_IK,
     F_NONFINITE,
     F_SATURATED,
     F_SINGULAR,
     F_ZERO_OUTPUT,
+    PG_AUTH_FLOOR,
+    PG_CENTRE_TOL,
     PG_ELBOW,
     PG_ILIM,
     PG_KD,
@@ -48,6 +55,7 @@ from cpmctl.control.layout import (
     PS_REF_STARTED,
     W_ACT,
     W_DSIG,
+    W_INFO,
     W_LU,
     W_PHI,
     W_PIV,
@@ -59,11 +67,12 @@ from cpmctl.control.layout import (
     W_X,
 )
 from cpmctl.control.linalg import lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
+from cpmctl.control.saturation import clamp_integral_k, clip_k
 from cpmctl.control.tfl import begin_step_k, finish_k, m4
 from cpmctl.model.actuators import actuator_maps_k
 from cpmctl.model.kinematics import inverse_kinematics_k, output_jacobian_k
 from cpmctl.paths.kernels import path_point_k
-from cpmctl.paths.layout import PATH_OK
+from cpmctl.paths.layout import INFO_REGULARITY, PATH_OK
 
 
 @njit(cache=True)
@@ -91,10 +100,16 @@ def pid_track_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work, u
     for k in range(3):
         auth = min(auth, abs(act[1, k]))
     diag_out[D_AUTHORITY] = auth
+    if auth < gains[PG_AUTH_FLOOR]:  # a joint the law cannot drive: u = 0 (as the path follower)
+        return finish_k(flags | F_AUTHORITY, u_out, diag_out)
 
     # reference: s_ref -> sigma -> q_ref (IK), q'_ref = J^-1 sigma' eta_ref
     if state[PS_REF_STARTED] == 0.0:
-        state[PS_ARC_REF] = work[W_PHI] if status == PATH_OK else 0.0
+        # s_ref starts at the projection pi(h(q)), which is undefined within centre_tolerance of
+        # the circle's axis: then u = 0 and the reference waits (PidTracker.start_at presets it)
+        if status != PATH_OK or work[W_INFO + INFO_REGULARITY] < gains[PG_CENTRE_TOL]:
+            return finish_k(flags | F_CENTRE, u_out, diag_out)
+        state[PS_ARC_REF] = work[W_PHI]
         state[PS_REF_STARTED] = 1.0
     sig = work[W_SIG : W_SIG + 4]
     dsig = work[W_DSIG : W_DSIG + 4]
@@ -140,15 +155,10 @@ def pid_track_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work, u
         saturated = ui > vlim or ui < -vlim
         if saturated:
             flags |= F_SATURATED
-            ui = vlim if ui > 0.0 else -vlim
+            ui = clip_k(ui, vlim)
         u_out[i] = ui
         if not (saturated and e * ui > 0.0):
-            s = state[PS_INTEGRAL + i] + e * dt
-            ki = gains[PG_KI + i]
-            if ki > 0.0:
-                lim = ilim / ki
-                s = min(max(s, -lim), lim)
-            state[PS_INTEGRAL + i] = s
+            state[PS_INTEGRAL + i] = clamp_integral_k(state[PS_INTEGRAL + i] + e * dt, gains[PG_KI + i], ilim)
     if not (flags & F_ZERO_OUTPUT):
         state[PS_ARC_REF] += vref * dt
     return finish_k(flags, u_out, diag_out)

@@ -91,6 +91,7 @@ from cpmctl.control.layout import (
 )
 from cpmctl.control.linalg import copy_matrix_k, lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
 from cpmctl.control.outer import integrate_tangential_k, speed_error_k, tangential_pi_k, transversal_k
+from cpmctl.control.saturation import clip_k
 from cpmctl.model.dynamics import combined_model_k
 from cpmctl.model.kinematics import output_jacobian_dot_qd_k, output_jacobian_k, wrist_output_k
 from cpmctl.model.power_screw import add_screw_friction_blended_k, add_screw_friction_k
@@ -365,7 +366,7 @@ def path_follow_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work,
             # d u_i / d integral = beta^-1[i, 0] Ki (Ki >= 0): same sign as ui deepens saturation
             if ui * binv[i, 0] * err > 0.0:
                 deepens = True
-            u_out[i] = vlim if ui > 0.0 else -vlim
+            u_out[i] = clip_k(ui, vlim)
     if not deepens:
         integrate_tangential_k(state, gains, err, dt)
     return finish_k(flags, u_out, diag_out)

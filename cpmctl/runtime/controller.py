@@ -32,7 +32,7 @@ from cpmctl.config.runtime import RuntimeSections
 from cpmctl.control import layout as CL
 from cpmctl.errors import CommandError
 from cpmctl.runtime.commands import Command, CommandParser, PreparedRun
-from cpmctl.runtime.estimator import EST_NOT_NEWER, EST_OK, S_RAW, Estimator
+from cpmctl.runtime.estimator import ES_RAW, EST_NOT_NEWER, EST_OK, Estimator
 from cpmctl.runtime.firmware_session import FirmwareSession, fault_names
 from cpmctl.runtime.jog import Jog
 from cpmctl.runtime.mode_actions import ModeActions
@@ -267,7 +267,7 @@ class Controller(ModeActions):
         # 8. record, publish
         tm = self.timing
         fill_record_k(self.rec, now, self.cycles, fw.last_sent_seq, int(self.modes.mode), self.this_fault,
-                      self.flags, fw.fw_faults, self.est.S[S_RAW : S_RAW + 4], self.est.q, self.est.qd, self.P,
+                      self.flags, fw.fw_faults, self.est.S[ES_RAW : ES_RAW + 4], self.est.q, self.est.qd, self.P,
                       self.diag, self.u, 0.0 if tm is None else tm.period_error_ns * 1e-9,
                       0.0 if tm is None else tm.last_exec_ns * 1e-9)
         if self.recorder is not None:
@@ -302,7 +302,7 @@ class Controller(ModeActions):
                             f"{now - self.enabled_at:.3f} s after ENABLE (so since {now - fw.state_since:.3f} s, "
                             f"per its {fw.state_source or 'first report'}){why}", now)
             elif self.est.started:
-                f = self.sup.limits(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4], now)
+                f = self.sup.limits(self.est.q, self.est.S[ES_RAW + 1 : ES_RAW + 4], now)
                 if f:
                     self._fault(f.code, f.reason, now)
 

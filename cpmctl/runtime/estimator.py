@@ -3,7 +3,8 @@ of (14), l_i^-1, is used to retrieve the states x_c ... the derivative of x_c is
 computed to retrieve the x_v states").
 
 Per sample, before any conversion, the plausibility checks:
-  * the sequence number advances (newer, mod 2^8; otherwise the sample is not fresh);
+  * the sequence number advances (firmware_protocol.sequence.is_newer, mod 2^8; otherwise the
+    sample is not fresh);
   * each extension d_i lies inside the actuator stroke, within a tolerance;
   * each rate |d_i(k) - d_i(k-1)| / dt and |q1(k) - q1(k-1)| / dt is bounded.
 A sample that fails is not used (q and q' keep their last values) and the reason is reported.
@@ -26,6 +27,8 @@ from numba import njit
 from cpmctl.config.runtime import EstimatorConfig
 from cpmctl.model.actuators import joint_angles_from_extension_k
 from cpmctl.model.layout import ACT_DMAX, ACT_DMIN, MOT_R, act_index, mot_index
+from firmware_protocol.messages import SEQ_BITS
+from firmware_protocol.sequence import is_newer, seq_distance
 
 # --- the packed estimator parameters E --------------------------------------------------------
 E_PERIOD = 0  # control period [s]
@@ -35,14 +38,14 @@ E_MAX_EXT_RATE = 3  # [m/s]
 E_MAX_WAIST_RATE = 4  # [rad/s] (joint)
 E_LEN = 5
 
-# --- the estimator state S ---------------------------------------------------------------------
-S_Q = 0  # (4) q [rad]
-S_QD = 4  # (4) filtered q' [rad/s]
-S_RAW = 8  # (4) the last accepted raw reading (motor angle [rad], d2, d3, d4 [m])
-S_STARTED = 12  # 1.0 once a sample was accepted
-S_BAD_AXIS = 13  # axis (0..3) of the last rejected sample, -1 if none
-S_BAD_VALUE = 14  # the offending value (extension [m] or rate [m/s | rad/s])
-S_LEN = 15
+# --- the estimator state S (ES_: not the path laws' state of cpmctl.control.layout) --------------
+ES_Q = 0  # (4) q [rad]
+ES_QD = 4  # (4) filtered q' [rad/s]
+ES_RAW = 8  # (4) the last accepted raw reading (motor angle [rad], d2, d3, d4 [m])
+ES_STARTED = 12  # 1.0 once a sample was accepted
+ES_BAD_AXIS = 13  # axis (0..3) of the last rejected sample, -1 if none
+ES_BAD_VALUE = 14  # the offending value (extension [m] or rate [m/s | rad/s])
+ES_LEN = 15
 
 # --- result codes -----------------------------------------------------------------------------
 EST_OK = 0
@@ -65,29 +68,29 @@ def estimate_k(raw, dt, P, E, S, dtmp, qtmp):
     """
     for i in range(4):
         if not math.isfinite(raw[i]):
-            S[S_BAD_AXIS] = i
-            S[S_BAD_VALUE] = 0.0
+            S[ES_BAD_AXIS] = i
+            S[ES_BAD_VALUE] = 0.0
             return EST_NONFINITE
     tol = E[E_STROKE_TOL]
     for k in range(3):
         d = raw[k + 1]
         if d < P[act_index(k, ACT_DMIN)] - tol or d > P[act_index(k, ACT_DMAX)] + tol:
-            S[S_BAD_AXIS] = k + 1
-            S[S_BAD_VALUE] = d
+            S[ES_BAD_AXIS] = k + 1
+            S[ES_BAD_VALUE] = d
             return EST_STROKE
     r1 = P[mot_index(0, MOT_R)]
-    started = S[S_STARTED] != 0.0
+    started = S[ES_STARTED] != 0.0
     if started:
-        rate = abs(raw[0] - S[S_RAW]) / r1 / dt
+        rate = abs(raw[0] - S[ES_RAW]) / r1 / dt
         if rate > E[E_MAX_WAIST_RATE]:
-            S[S_BAD_AXIS] = 0
-            S[S_BAD_VALUE] = rate
+            S[ES_BAD_AXIS] = 0
+            S[ES_BAD_VALUE] = rate
             return EST_RATE
         for k in range(1, 4):
-            rate = abs(raw[k] - S[S_RAW + k]) / dt
+            rate = abs(raw[k] - S[ES_RAW + k]) / dt
             if rate > E[E_MAX_EXT_RATE]:
-                S[S_BAD_AXIS] = k
-                S[S_BAD_VALUE] = rate
+                S[ES_BAD_AXIS] = k
+                S[ES_BAD_VALUE] = rate
                 return EST_RATE
     # conversion: q1 = motor angle / r_1, q_{2..4} = l^-1(d) (14)
     for k in range(3):
@@ -98,14 +101,14 @@ def estimate_k(raw, dt, P, E, S, dtmp, qtmp):
     for i in range(4):
         qi = q1 if i == 0 else qtmp[i - 1]
         if started:
-            fd = (qi - S[S_Q + i]) / dt  # finite difference
-            S[S_QD + i] += a * (fd - S[S_QD + i])  # first-order low-pass
+            fd = (qi - S[ES_Q + i]) / dt  # finite difference
+            S[ES_QD + i] += a * (fd - S[ES_QD + i])  # first-order low-pass
         else:
-            S[S_QD + i] = 0.0
-        S[S_Q + i] = qi
-        S[S_RAW + i] = raw[i]
-    S[S_STARTED] = 1.0
-    S[S_BAD_AXIS] = -1.0
+            S[ES_QD + i] = 0.0
+        S[ES_Q + i] = qi
+        S[ES_RAW + i] = raw[i]
+    S[ES_STARTED] = 1.0
+    S[ES_BAD_AXIS] = -1.0
     return EST_OK
 
 
@@ -122,18 +125,17 @@ def pack_estimator(cfg: EstimatorConfig, period: float) -> np.ndarray:
 class Estimator:
     """Stateful wrapper: ``update(seq, position)`` per fresh encoder cycle; ``q``, ``qd`` views."""
 
-    def __init__(self, P: np.ndarray, cfg: EstimatorConfig, period: float, seq_bits: int = 8):
+    def __init__(self, P: np.ndarray, cfg: EstimatorConfig, period: float, seq_bits: int = SEQ_BITS):
         self.P = P
         self.E = pack_estimator(cfg, period)
-        self.S = np.zeros(S_LEN)
-        self.S[S_BAD_AXIS] = -1.0
-        self.q = self.S[S_Q : S_Q + 4]
-        self.qd = self.S[S_QD : S_QD + 4]
+        self.S = np.zeros(ES_LEN)
+        self.S[ES_BAD_AXIS] = -1.0
+        self.q = self.S[ES_Q : ES_Q + 4]
+        self.qd = self.S[ES_QD : ES_QD + 4]
         self._raw = np.zeros(4)
         self._dtmp = np.zeros(3)
         self._qtmp = np.zeros(3)
-        self._mask = (1 << seq_bits) - 1
-        self._half = 1 << (seq_bits - 1)
+        self.seq_bits = seq_bits
         self.last_seq: int | None = None
         self.last_time: float | None = None
         self.last_code = EST_OK
@@ -141,12 +143,12 @@ class Estimator:
 
     @property
     def started(self) -> bool:
-        return self.S[S_STARTED] != 0.0
+        return self.S[ES_STARTED] != 0.0
 
     def reset(self) -> None:
         """Forget the history (after a fault or a transport restart): the next sample is taken as is."""
         self.S[:] = 0.0
-        self.S[S_BAD_AXIS] = -1.0
+        self.S[ES_BAD_AXIS] = -1.0
         self.last_seq = None
         self.last_time = None
 
@@ -159,11 +161,11 @@ class Estimator:
         if self.last_seq is None:
             gap = 1
         else:
-            gap = (seq - self.last_seq) & self._mask
-            if not 0 < gap < self._half:
+            if not is_newer(seq, self.last_seq, self.seq_bits):
                 self.last_code = EST_NOT_NEWER
                 self.rejected += 1
                 return EST_NOT_NEWER
+            gap = seq_distance(seq, self.last_seq, self.seq_bits)
         raw = self._raw
         raw[0], raw[1], raw[2], raw[3] = position
         dt = gap * self.E[E_PERIOD]
@@ -184,9 +186,9 @@ class Estimator:
         code = self.last_code
         if code == EST_NOT_NEWER:
             return f"encoder sequence number did not advance (last accepted {self.last_seq})"
-        axis = int(self.S[S_BAD_AXIS])
+        axis = int(self.S[ES_BAD_AXIS])
         name = AXES[axis] if 0 <= axis < 4 else "?"
-        value = self.S[S_BAD_VALUE]
+        value = self.S[ES_BAD_VALUE]
         if code == EST_STROKE:
             k = axis - 1
             lo, hi = self.P[act_index(k, ACT_DMIN)], self.P[act_index(k, ACT_DMAX)]

@@ -20,6 +20,7 @@ import time
 from cpmctl.errors import BusError, TransportError, TransportTimeout
 from firmware_protocol import (
     PROTOCOL_VERSION,
+    SEQ_MODULO,
     CommandCode,
     CountingDecoder,
     CycleAssembler,
@@ -37,8 +38,12 @@ from firmware_protocol import (
     WatchdogConfig,
     check_compatible,
     encode,
+    next_seq,
 )
 from firmware_protocol.errors import VersionMismatchError
+from firmware_protocol.messages import SPEC_BY_CLASS
+
+_HB_MODULO = SPEC_BY_CLASS[Heartbeat].fields[0].signals[0].raw_max + 1  # HEARTBEAT.counter wraps here
 
 MAX_FRAMES_PER_CYCLE = 64  # a flood of frames must not hold the loop
 CAN_BUS_KINDS = frozenset({"error_frame", "error_passive", "bus_off", "tx_buffer_full"})
@@ -64,7 +69,7 @@ class FirmwareSession:
         self.assembler = CycleAssembler()
         self.seq = 0  # seq of the next VOLTAGE_CMD
         self.last_sent_seq = -1
-        self.sent_at = [None] * 256  # when each seq was sent [s]: the firmware samples on it
+        self.sent_at = [None] * SEQ_MODULO  # when each seq was sent [s]: the firmware samples on it
         # The clock that stamps each VOLTAGE_CMD as it is written (the daemon: time.monotonic, the
         # domain of the loop's deadlines). None: the cycle's ``now`` (lock-step, where the deadline
         # is the send time). A cycle preempted before its write sends late; the firmware samples
@@ -153,11 +158,11 @@ class FirmwareSession:
             link.send(encode(VoltageCommand(self.seq, (float(u[0]), float(u[1]), float(u[2]), float(u[3])))))
             self.sent_at[self.seq] = sent
             self.last_sent_seq = self.seq
-            self.seq = (self.seq + 1) & 0xFF
+            self.seq = next_seq(self.seq)
             self._hb_count += 1
             if self._hb_count >= self.heartbeat_every:
                 self._hb_count = 0
-                self._hb_counter = (self._hb_counter + 1) & 0xFF
+                self._hb_counter = (self._hb_counter + 1) % _HB_MODULO
                 link.send(encode(Heartbeat(self._hb_counter)))
         except BusError as err:
             if getattr(err, "kind", "") in CAN_BUS_KINDS:

@@ -19,7 +19,9 @@ import numpy as np
 from numba import njit
 
 from cpmctl.config.runtime import HoldConfig
+from cpmctl.control.layout import W_A, W_ACT, W_BIAS, W_DD, W_G, W_LU, W_M, W_PIV, W_RHS, W_X, WORK_LEN
 from cpmctl.control.linalg import lu_factor_k, lu_solve_k
+from cpmctl.control.saturation import clamp_integral_k, clip_k
 from cpmctl.model.dynamics import combined_model_k
 
 # --- gains H ------------------------------------------------------------------------------------
@@ -33,18 +35,8 @@ H_LEN = 17
 # --- state: the integral of e dt per joint [rad s] -------------------------------------------------
 SERVO_STATE_LEN = 4
 
-# --- work ---------------------------------------------------------------------------------------------
-SW_M = 0
-SW_BIAS = 16
-SW_A = 20
-SW_DD = 36
-SW_G = 100
-SW_ACT = 104
-SW_LU = 113  # (4,4) LU factors of M (bumpless transfer)
-SW_PIV = 129
-SW_RHS = 133
-SW_X = 137
-SERVO_WORK_LEN = 141
+# --- work: the same blocks as the path laws' work array, laid out once in cpmctl.control.layout --------
+SERVO_WORK_LEN = WORK_LEN
 
 SERVO_SATURATED = 1  # some |u_i| was clipped
 SERVO_NONFINITE = 2  # a non-finite value: u = 0
@@ -53,11 +45,11 @@ SERVO_NONFINITE = 2  # a non-finite value: u = 0
 @njit(cache=True)
 def joint_servo_k(q, qd, q_ref, qd_ref, dt, P, H, state, work, u_out):
     """One servo cycle: volts u_out (4,) from q, q', q_ref, q'_ref [rad, rad/s]; returns flags."""
-    M = work[SW_M : SW_M + 16].reshape((4, 4))
-    bias = work[SW_BIAS : SW_BIAS + 4]
-    A = work[SW_A : SW_A + 16].reshape((4, 4))
-    dD = work[SW_DD : SW_DD + 64].reshape((4, 4, 4))
-    combined_model_k(q, qd, P, M, bias, A, dD, work[SW_G : SW_G + 4], work[SW_ACT : SW_ACT + 9].reshape((3, 3)))
+    M = work[W_M : W_M + 16].reshape((4, 4))
+    bias = work[W_BIAS : W_BIAS + 4]
+    A = work[W_A : W_A + 16].reshape((4, 4))
+    dD = work[W_DD : W_DD + 64].reshape((4, 4, 4))
+    combined_model_k(q, qd, P, M, bias, A, dD, work[W_G : W_G + 4], work[W_ACT : W_ACT + 9].reshape((3, 3)))
     flags = 0
     vlim = H[H_VLIM]
     for i in range(4):
@@ -69,35 +61,24 @@ def joint_servo_k(q, qd, q_ref, qd_ref, dt, P, H, state, work, u_out):
         tau = bias[i]
         for j in range(4):
             tau += M[i, j] * u_out[j]
-        work[SW_G + i] = tau  # tau of (15), in the (now free) gravity scratch
+        work[W_G + i] = tau  # tau of (15), in the (now free) gravity scratch
     for i in range(4):
-        u = work[SW_G + i] / A[i, i]
+        u = work[W_G + i] / A[i, i]
         if not math.isfinite(u):
             for k in range(4):
                 u_out[k] = 0.0
             return SERVO_NONFINITE
         e = q_ref[i] - q[i]
-        clipped = False
-        if u > vlim:
-            u = vlim
-            clipped = True
-        elif u < -vlim:
-            u = -vlim
-            clipped = True
+        clipped = u > vlim or u < -vlim
         if clipped:
             flags |= SERVO_SATURATED
+            u = clip_k(u, vlim)
         # conditional integration: not while clipped in the direction e pushes (A_ii > 0)
         if not (clipped and e * u > 0.0) and H[H_KI + i] > 0.0:
-            s = state[i] + e * dt
-            lim = H[H_ILIM + i] / H[H_KI + i]
-            if s > lim:
-                s = lim
-            elif s < -lim:
-                s = -lim
-            state[i] = s
-        work[SW_G + i] = u
+            state[i] = clamp_integral_k(state[i] + e * dt, H[H_KI + i], H[H_ILIM + i])
+        work[W_G + i] = u
     for i in range(4):
-        u_out[i] = work[SW_G + i]
+        u_out[i] = work[W_G + i]
     return flags
 
 
@@ -108,15 +89,15 @@ def bumpless_integral_k(q, qd, u_last, P, H, state, work):
     At e = e' = 0 the servo gives A u = M ki I + C~ q' + G, so I = M^-1 (A u_last - C~ q' - G) / ki,
     clamped to the integral limit. Used when HOLD takes over from the path law, so the joint
     servo starts with the effort that was holding the arm (against friction and model error)."""
-    M = work[SW_M : SW_M + 16].reshape((4, 4))
-    bias = work[SW_BIAS : SW_BIAS + 4]
-    A = work[SW_A : SW_A + 16].reshape((4, 4))
-    dD = work[SW_DD : SW_DD + 64].reshape((4, 4, 4))
-    combined_model_k(q, qd, P, M, bias, A, dD, work[SW_G : SW_G + 4], work[SW_ACT : SW_ACT + 9].reshape((3, 3)))
-    lu = work[SW_LU : SW_LU + 16].reshape((4, 4))
-    piv = work[SW_PIV : SW_PIV + 4]
-    rhs = work[SW_RHS : SW_RHS + 4]
-    acc = work[SW_X : SW_X + 4]
+    M = work[W_M : W_M + 16].reshape((4, 4))
+    bias = work[W_BIAS : W_BIAS + 4]
+    A = work[W_A : W_A + 16].reshape((4, 4))
+    dD = work[W_DD : W_DD + 64].reshape((4, 4, 4))
+    combined_model_k(q, qd, P, M, bias, A, dD, work[W_G : W_G + 4], work[W_ACT : W_ACT + 9].reshape((3, 3)))
+    lu = work[W_LU : W_LU + 16].reshape((4, 4))
+    piv = work[W_PIV : W_PIV + 4]
+    rhs = work[W_RHS : W_RHS + 4]
+    acc = work[W_X : W_X + 4]
     for i in range(4):
         rhs[i] = A[i, i] * u_last[i] - bias[i]
         for j in range(4):
@@ -129,9 +110,7 @@ def bumpless_integral_k(q, qd, u_last, P, H, state, work):
     for i in range(4):
         ki = H[H_KI + i]
         if ki > 0.0 and math.isfinite(acc[i]):
-            lim = H[H_ILIM + i] / ki
-            s = acc[i] / ki
-            state[i] = lim if s > lim else (-lim if s < -lim else s)
+            state[i] = clamp_integral_k(acc[i] / ki, ki, H[H_ILIM + i])
         else:
             state[i] = 0.0
 

@@ -14,7 +14,7 @@ from cpmctl.control.runner import PathFollower, PidTracker
 from cpmctl.model.kinematics import inverse_kinematics_k, wrist_output_k
 from cpmctl.model.layout import MOT_R, mot_index
 from cpmctl.paths.kernels import path_point_k
-from cpmctl.runtime.estimator import S_LEN, estimate_k, pack_estimator
+from cpmctl.runtime.estimator import ES_LEN, estimate_k, pack_estimator
 from cpmctl.runtime.jog import JW_LEN, advance_reference_k, cartesian_joint_rates_k
 from cpmctl.runtime.motion_check import S_LEN as MC_S_LEN
 from cpmctl.runtime.motion_check import W_LEN as MC_W_LEN
@@ -32,7 +32,7 @@ def warm_up(control) -> float:
     q = np.mean(model.joint_limits, axis=1)
     qd = np.zeros(4)
     raw = np.array([q[0] * P[mot_index(0, MOT_R)], *model.actuator_extension(q)])
-    S = np.zeros(S_LEN)
+    S = np.zeros(ES_LEN)
     estimate_k(raw, 1e-3, P, pack_estimator(EstimatorConfig(), 1e-3), S, np.zeros(3), np.zeros(3))
     u = np.zeros(4)
     H = pack_servo(HoldConfig(), model.voltage_limit)
