@@ -15,6 +15,7 @@ python-can do.
      |    +-- BusError(TransportError)  CAN error frames, error-passive, bus-off, ENOBUFS
      +-- CommandError(ValueError)       a bad control-socket or CLI command
      +-- RuntimeFault(RuntimeError)     the controller latched a fault
+     +-- StaleKernelCache(ImportError)  numba's cache holds kernels compiled against an old layout
 
 The wire protocol's own errors live in :mod:`firmware_protocol.errors` (that package must not
 depend on cpmctl); they are not CpmError subclasses but the CLI treats them alike.
@@ -71,3 +72,8 @@ class CommandError(CpmError, ValueError):
 
 class RuntimeFault(CpmError, RuntimeError):
     """The controller is in FAULT."""
+
+
+class StaleKernelCache(CpmError, ImportError):
+    """A kernel module's cached numba code was compiled against another packed-array layout
+    (:mod:`cpmctl.layout_guard`); the cache must be deleted before the kernels may run."""

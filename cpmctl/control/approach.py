@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from cpmctl.errors import CpmError
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.kinematics import inverse_kinematics_k, output_jacobian_k
 
 PL_Q0 = 0
@@ -150,3 +151,12 @@ def reference_k(plan, tau, rate, rate_dot, q_ref, qd_ref, qdd_ref):
         qd_ref[i] = plan[PL_DQ + i] * sd * rate
         qdd_ref[i] = plan[PL_DQ + i] * (sdd * rate * rate + sd * rate_dot)
     return s
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

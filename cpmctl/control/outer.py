@@ -30,6 +30,7 @@ from cpmctl.control.layout import (
     S_INTEGRAL,
 )
 from cpmctl.control.saturation import clamp_integral_k
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 
 
 @njit(cache=True)
@@ -74,3 +75,12 @@ def transversal_k(xi, gains, v, off):
                 acc += k1xi * n / (mu * mu)  # K2 ||xi|| xi with K2 = K1 / mu^2
         v[off + r] = acc
     return n
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

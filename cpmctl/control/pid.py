@@ -69,6 +69,7 @@ from cpmctl.control.layout import (
 from cpmctl.control.linalg import lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
 from cpmctl.control.saturation import clamp_integral_k, clip_k
 from cpmctl.control.tfl import begin_step_k, finish_k, m4
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.actuators import actuator_maps_k
 from cpmctl.model.kinematics import inverse_kinematics_k, output_jacobian_k
 from cpmctl.paths.kernels import path_point_k
@@ -162,3 +163,12 @@ def pid_track_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work, u
     if not (flags & F_ZERO_OUTPUT):
         state[PS_ARC_REF] += vref * dt
     return finish_k(flags, u_out, diag_out)
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -92,6 +92,7 @@ from cpmctl.control.layout import (
 from cpmctl.control.linalg import copy_matrix_k, lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
 from cpmctl.control.outer import integrate_tangential_k, speed_error_k, tangential_pi_k, transversal_k
 from cpmctl.control.saturation import clip_k
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.dynamics import combined_model_k
 from cpmctl.model.kinematics import output_jacobian_dot_qd_k, output_jacobian_k, wrist_output_k
 from cpmctl.model.power_screw import add_screw_friction_blended_k, add_screw_friction_k
@@ -370,3 +371,12 @@ def path_follow_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work,
     if not deepens:
         integrate_tangential_k(state, gains, err, dt)
     return finish_k(flags, u_out, diag_out)
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

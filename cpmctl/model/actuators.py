@@ -15,6 +15,7 @@ import math
 
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.layout import ACT_A, ACT_BETA, ACT_H, ACT_L, N_ACTUATORS, act_index
 
 
@@ -45,3 +46,12 @@ def joint_angles_from_extension_k(d, P, q_out):
         elif c < -1.0:
             c = -1.0
         q_out[i] = math.acos(c) - P[act_index(i, ACT_BETA)]
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.actuators import actuator_maps_k
 from cpmctl.model.layout import MOT_B, MOT_JM, MOT_K, MOT_R, MOT_RHO, N_ACTUATORS, mot_index
 from cpmctl.model.rigid_body import rb_coriolis, rb_gravity, rb_mass_matrix_and_partials
@@ -62,3 +63,12 @@ def combined_model_k(q, qd, P, M, bias, A, dD, g, act):
         bias[i] += g[i]
     actuator_maps_k(q, P, act[0], act[1], act[2])
     add_motor_terms_k(q, qd, P, act, M, bias, A)
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.layout import (
     ACT_A,
     ACT_BETA,
@@ -107,3 +108,12 @@ def stroke_average_actuator_pi(P: np.ndarray, housing_angles, m_housing, m_rod) 
             actuator_pi_k(i, q, P, housing_angles[i], m_housing[i], m_rod[i], tmp)
             out[i] += 0.5 * w * tmp  # weights sum to 2
     return out
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

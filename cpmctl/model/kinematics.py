@@ -11,6 +11,7 @@ import math
 
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.layout import A2, A3, D1
 
 
@@ -110,3 +111,12 @@ def inverse_kinematics_k(y, P, elbow_sign, q):
     q[2] = q3
     q[3] = y[3] - q2 - q3
     return 0
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

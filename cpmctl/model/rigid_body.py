@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from cpmctl.errors import ModelError
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model import layout
 from cpmctl.model._generated_rigid_body import (
     rb_gravity_pi,
@@ -186,3 +187,12 @@ def kinetic_energy(q, qd, P) -> float:
     qd = _vector(qd, N, "qd", "kinetic_energy")
     D = mass_matrix(q, P)
     return float(0.5 * qd @ D @ qd)
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -20,6 +20,7 @@ import math
 
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.paths.layout import (
     C_CENTRE,
     C_FRAME,
@@ -108,3 +109,12 @@ def circle_point_k(pp, arc, sig, dsig):
         dsig[j] = -st * pp[f + j] + ct * pp[f + 3 + j]
     sig[3] = pp[C_PSI]
     dsig[3] = 0.0
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.paths.circle import circle_eval_k, circle_point_k
 from cpmctl.paths.layout import PATH_CIRCLE, PATH_OK, PATH_UNKNOWN_KIND
 
@@ -32,3 +33,12 @@ def path_point_k(kind, pp, arc, sig, dsig):
         circle_point_k(pp, arc, sig, dsig)
         return PATH_OK
     return PATH_UNKNOWN_KIND
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from cpmctl.config.runtime import EstimatorConfig
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.actuators import joint_angles_from_extension_k
 from cpmctl.model.layout import ACT_DMAX, ACT_DMIN, MOT_R, act_index, mot_index
 from firmware_protocol.messages import SEQ_BITS
@@ -201,3 +202,12 @@ class Estimator:
         if code == EST_NONFINITE:
             return f"{name} reading is not a finite number"
         return "ok"
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -21,6 +21,7 @@ from numba import njit
 from cpmctl.config.runtime import JogConfig
 from cpmctl.control.linalg import lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
 from cpmctl.errors import CommandError
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.kinematics import output_jacobian_k
 
 AXES = ("x", "y", "z")
@@ -189,3 +190,12 @@ class Jog:
         target = self.index + 1 if self.kind == "joint" else AXES[self.index]
         return {"active": True, "kind": self.kind, "target": target, "velocity": self.velocity, "unit": unit,
                 "at_limit": bool(self.flags & JOG_AT_LIMIT), "singular": bool(self.flags & JOG_SINGULAR)}
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from cpmctl.config.runtime import SafetyConfig
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.actuators import actuator_maps_k
 from cpmctl.model.layout import MOT_K, MOT_R, MOT_RHO, N_ACTUATORS, mot_index
 from cpmctl.model.rigid_body import rb_gravity
@@ -164,3 +165,12 @@ class MotionCheck:
         return (f"{name} stalled: {S[S_VALUE]:.1f} V beyond its gravity-hold voltage for {cfg.stall_time:g} s "
                 f"(limit {cfg.stall_voltage:g} V) with |q'| = {S[S_BOUND]:.3f} rad/s "
                 f"(below {cfg.stall_speed:g} rad/s): frozen encoder or jammed joint")
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

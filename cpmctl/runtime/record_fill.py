@@ -9,6 +9,7 @@ from __future__ import annotations
 from numba import njit
 
 from cpmctl.control.layout import D_DISTANCE, D_ETA, D_MARGIN, D_U_RAW, D_XI
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.kinematics import wrist_output_k
 from cpmctl.runtime.record import (
     R_CYCLE,
@@ -62,3 +63,12 @@ def fill_record_k(rec, t, cycle, seq, mode, fault, flags, fw_faults, raw, q, qd,
     rec[R_MARGIN] = diag[D_MARGIN]
     rec[R_PERIOD_ERROR] = period_error
     rec[R_EXEC_TIME] = exec_time
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -22,6 +22,7 @@ from cpmctl.config.runtime import HoldConfig
 from cpmctl.control.layout import W_A, W_ACT, W_BIAS, W_DD, W_G, W_LU, W_M, W_PIV, W_RHS, W_X, WORK_LEN
 from cpmctl.control.linalg import lu_factor_k, lu_solve_k
 from cpmctl.control.saturation import clamp_integral_k, clip_k
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.dynamics import combined_model_k
 
 # --- gains H ------------------------------------------------------------------------------------
@@ -125,3 +126,12 @@ def pack_servo(cfg: HoldConfig, voltage_limit: float) -> np.ndarray:
     H[H_ILIM : H_ILIM + 4] = w * w * cfg.integral_limit
     H[H_VLIM] = voltage_limit
     return H
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)
