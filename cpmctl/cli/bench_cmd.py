@@ -1,7 +1,9 @@
 """`cpmctl bench [--json] [--quick] [--only law,cycle,realtime,soak] [--seconds S] [--runs N]`: measured speeds.
 
 Prints ONE JSON object (``--json``) merging the law benchmark (:mod:`cpmctl.bench.law`: law_us_median,
-law_numpy_us_median, law_speedup, jit_compile_cold_s, jit_load_warm_s, ...), the whole-cycle
+law_numpy_us_median, law_speedup, jit_compile_cold_s, jit_load_warm_s, ...), the model API's
+call cost against pinocchio's (:mod:`cpmctl.bench.model`: model_api_us_median,
+model_pinocchio_us_median, model_api_vs_pinocchio, ...), the whole-cycle
 benchmark (:func:`cpmctl.bench.cycle.run_cycle`: cycle_us_median, cycle_us_p99) and the
 real-time runs against an emulator process (:func:`cpmctl.bench.realtime.run_realtime`:
 period_error_us_p99, missed_cycles as medians over --runs runs, each run, the profile, and the
@@ -27,11 +29,12 @@ import time
 
 from cpmctl.errors import CommandError
 
-PARTS = ("law", "cycle", "realtime", "soak", "engines")
-DEFAULT_PARTS = ("law", "cycle", "realtime", "engines")  # soak only when asked for: it takes minutes a run
+PARTS = ("law", "model", "cycle", "realtime", "soak", "engines")
+DEFAULT_PARTS = ("law", "model", "cycle", "realtime", "engines")  # soak only when asked for: it takes minutes a run
 GOALS = {"cycle_us_median": 50.0, "period_error_us_p99": 100.0}
 PART_KEYS = {
     "law": ("law_us_median", "law_numpy_us_median", "law_speedup", "jit_compile_cold_s", "jit_load_warm_s"),
+    "model": ("model_api_us_median", "model_pinocchio_us_median", "model_api_vs_pinocchio"),  # cpmctl.bench.model
     "cycle": ("cycle_us_median", "cycle_us_p99"),
     "realtime": ("period_error_us_p99", "missed_cycles"),
     "soak": ("soak_faults", "soak_transversal_max_mm", "soak_period_error_us_p99", "soak_exec_us_p99"),
@@ -146,6 +149,10 @@ def _run_part(part: str, args: argparse.Namespace, seconds: float) -> dict:
         if args.quick:  # the cold compile alone takes longer than the rest of a quick run
             out.update(jit_compile_cold_s=None, jit_load_warm_s=None)
         return out
+    if part == "model":
+        from cpmctl.bench import model
+
+        return model.run(calls=2000 if args.quick else 20000)
     if part == "cycle":
         n, warm = (1000, 200) if args.quick else (10000, 1000)
         return cyc.run_cycle(cycles=n, warmup=warm, controller_config=args.config, emulator_config=args.emulator_config)

@@ -6,7 +6,7 @@ l'' = (a h cos(q + beta) - l'^2) / (L + d)
 l^-1(d) = acos((a^2 + h^2 - (L + d)^2) / (2 a h)) - beta,  on the branch q + beta in (0, pi).
 
 By virtual work the joint torque is tau_i = F_i l_i'(q_i) (the paper's zeta_i drops the a_i).
-Kernels only; range checks live in the Python wrapper :class:`cpmctl.model.RobotModel`.
+Kernels only; the range checks of the public API are in :mod:`cpmctl.model.checked`.
 """
 
 from __future__ import annotations
