@@ -21,7 +21,7 @@ The check loads ``layout_seen_k`` from the cache (or compiles it) at import, bef
 kernel of the module can run; a cache written under another layout answers with the old
 fingerprint, and :func:`check_compiled_layout` raises :class:`~cpmctl.errors.StaleKernelCache`
 naming the module and the files to delete. ``tests/test_kernels_layout_guard.py`` checks that
-every kernel module carries the guard. (The emulator's plant kernels have their own guard:
+every kernel module carries the guard (docs/kernels.md). (The emulator's plant kernels have their own guard:
 ``cpmctl.emulator.plant_layout.check_compiled_layout``.)
 """
 
