@@ -29,6 +29,8 @@ from cpmctl.control.layout import (
     MODE_ROBUST,
     S_INTEGRAL,
 )
+from cpmctl.control.saturation import clamp_integral_k
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 
 
 @njit(cache=True)
@@ -46,15 +48,7 @@ def tangential_pi_k(speed, state, gains):
 @njit(cache=True)
 def integrate_tangential_k(state, gains, err, dt):
     """integral += err dt, clamped to |Ki * integral| <= integral_limit."""
-    s = state[S_INTEGRAL] + err * dt
-    ki = gains[G_KI_T]
-    if ki > 0.0:
-        lim = gains[G_ILIM_T] / ki
-        if s > lim:
-            s = lim
-        elif s < -lim:
-            s = -lim
-    state[S_INTEGRAL] = s
+    state[S_INTEGRAL] = clamp_integral_k(state[S_INTEGRAL] + err * dt, gains[G_KI_T], gains[G_ILIM_T])
 
 
 @njit(cache=True)
@@ -81,3 +75,12 @@ def transversal_k(xi, gains, v, off):
                 acc += k1xi * n / (mu * mu)  # K2 ||xi|| xi with K2 = K1 / mu^2
         v[off + r] = acc
     return n
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)

@@ -7,7 +7,7 @@ l^-1(d) = acos((a^2 + h^2 - (L + d)^2) / (2 a h)) - beta,  on the branch q + bet
 
 By virtual work the joint torque is tau_i = F_i l_i'(q_i) (the paper's zeta_i drops the a_i:
 docs/paper-corrections.md#torque-map).
-Kernels only; range checks live in the Python wrapper :class:`cpmctl.model.RobotModel`.
+Kernels only; the range checks of the public API are in :mod:`cpmctl.model.checked`.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import math
 
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.layout import ACT_A, ACT_BETA, ACT_H, ACT_L, N_ACTUATORS, act_index
 
 
@@ -46,3 +47,12 @@ def joint_angles_from_extension_k(d, P, q_out):
         elif c < -1.0:
             c = -1.0
         q_out[i] = math.acos(c) - P[act_index(i, ACT_BETA)]
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)
