@@ -286,7 +286,7 @@ def test_a_pid_trajectory_starts_where_and_when_the_approach_hands_over(repo, co
     emu = InProcessEmulator(load_emulator(str(repo / "config" / "emulator.yaml")))
     try:
         ctl = Controller(control, rt, emu.host_link)
-        ctl.handshake()
+        ctl.handshake(sleep=emu.sleep)
         assert ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "pid", "trajectory_start": 0.0})["ok"]
         qd_max = np.zeros(4)
         while ctl.approach is not None and ctl.now < 10.0:

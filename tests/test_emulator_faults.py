@@ -15,7 +15,7 @@ from cpmctl.config.emulator import FaultSpec, emulator_from_dict, load_emulator
 from cpmctl.emulator.device import LOCKSTEP, EmulatedDevice
 from cpmctl.emulator.inprocess import InProcessEmulator
 from cpmctl.emulator.outlets import make_outlet
-from cpmctl.transport import open_link_pair
+from cpmctl.transport import KINDS, open_link_pair
 from firmware_protocol import CommandCode, DeviceCommand, DeviceState, Fault, VersionRequest, VoltageCommand
 
 
@@ -26,7 +26,7 @@ def nominal(repo):
 
 def running(cfg, transport="memory", warm=5):
     emu = InProcessEmulator(cfg, transport=transport)
-    host = Host(emu.host_link)
+    host = Host(emu.host_link, emu)
     host.start()
     for _ in range(warm):
         host.cycle()
@@ -186,7 +186,7 @@ def test_corrupt_out_on_a_pty_is_a_damaged_frame(nominal, kind, counter):
     python-can's slcan host a malformed line; the rest of the cycle arrives intact."""
     host_link, dev_link = open_link_pair(kind)
     dev = EmulatedDevice(nominal, LOCKSTEP)
-    outlet = make_outlet(dev_link)
+    outlet = make_outlet(KINDS[kind].medium, dev_link)
     host = Host(host_link)
 
     def exchange(msg):

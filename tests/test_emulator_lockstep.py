@@ -35,10 +35,12 @@ from firmware_protocol import (
 
 
 class Host:
-    """A minimal controller side: protocol codec, cycle assembler, link counters. No control."""
+    """A minimal controller side: protocol codec, cycle assembler, link counters. No control.
+    ``emu``: the in-process emulator this host drives lock-step (its turn before each drain)."""
 
-    def __init__(self, link):
+    def __init__(self, link, emu=None):
         self.link = link
+        self.emu = emu
         self.decoder = CountingDecoder()
         self.assembler = CycleAssembler()
         self.seq = 0
@@ -51,6 +53,8 @@ class Host:
         self.link.send(encode(msg))
 
     def drain(self):
+        if self.emu is not None:
+            self.emu.service()  # lock-step: the device takes what was sent and answers
         fresh = None
         for _ in range(1000):
             try:
@@ -98,7 +102,7 @@ def scenarios(repo):
 
 def rig(cfg, transport="memory"):
     emu = InProcessEmulator(cfg, transport=transport)
-    host = Host(emu.host_link)
+    host = Host(emu.host_link, emu)
     host.start()
     return emu, host
 
@@ -172,7 +176,7 @@ def test_latency_delays_the_voltage_by_one_period(scenarios):
 
 def test_zero_volts_unless_enabled(scenarios):
     emu = InProcessEmulator(scenarios["nominal"])
-    host = Host(emu.host_link)
+    host = Host(emu.host_link, emu)
     with emu:
         host.start(enable=False)
         cyc = host.cycle((10.0, 10.0, 10.0, 10.0))

@@ -30,7 +30,7 @@ def rig(repo):
     control = load_control(cfg)
     emu = InProcessEmulator(load_emulator(str(repo / "config" / "emulator.yaml")))
     ctl = Controller(control, runtime_sections(load_controller(cfg)), emu.host_link)
-    ctl.handshake()
+    ctl.handshake(sleep=emu.sleep)
     clock = {"k": 0}
     lo, hi = control.model.joint_limits[SHOULDER]
     true_q2 = []
@@ -40,6 +40,7 @@ def rig(repo):
             if renew is not None and clock["k"] % 100 == 0:
                 ctl.request(renew)  # the operator keeps the jog's lease alive
             ctl.cycle(clock["k"] * ctl.period)
+            emu.service()  # lock-step: the device's turn
             clock["k"] += 1
             true_q2.append(float(emu.q[SHOULDER]))
             if until_fault and ctl.modes.mode == Mode.FAULT:

@@ -40,13 +40,14 @@ def rig(repo, tmp_path_factory):
     state = tmp_path_factory.mktemp("state")
     rec = FlightRecorder(2.0, rt.loop.rate_hz, state_dir=state, post_seconds=0.05)
     ctl = Controller(load_control(cfg), rt, emu.host_link, recorder=rec)
-    ctl.handshake()
+    ctl.handshake(sleep=emu.sleep)
     clock = {"k": 0}
 
     def run(seconds, probe=None):
         out = []
         for _ in range(int(round(seconds / ctl.period))):
             ctl.cycle(clock["k"] * ctl.period)
+            emu.service()  # lock-step: the device's turn
             clock["k"] += 1
             if probe is not None:
                 out.append(probe())
@@ -128,11 +129,12 @@ def test_the_pid_baseline_runs_in_trajectory_mode_and_stops_into_hold(repo):
     rt = runtime_sections(load_controller(cfg))
     with InProcessEmulator(load_emulator(str(repo / "config" / "emulator.yaml"))) as emu:
         ctl = Controller(load_control(cfg), rt, emu.host_link)
-        ctl.handshake()
+        ctl.handshake(sleep=emu.sleep)
         assert ctl.request({"cmd": "start", "path": "paper-fig3", "controller": "pid"})["ok"]
         assert ctl.modes.mode == Mode.TRAJECTORY
         for k in range(5000):
             ctl.cycle(k * ctl.period)
+            emu.service()
         err = circle_distance(emu.wrist_output()[:3], **FIG3)
         assert ctl.modes.mode == Mode.TRAJECTORY and not ctl.faults and err < 5e-3, err
         s = ctl.status()
@@ -140,4 +142,5 @@ def test_the_pid_baseline_runs_in_trajectory_mode_and_stops_into_hold(repo):
         assert ctl.request({"cmd": "stop"})["ok"] and ctl.modes.mode == Mode.STOPPING
         for k in range(5000, 6500):
             ctl.cycle(k * ctl.period)
+            emu.service()
         assert ctl.modes.mode == Mode.HOLD

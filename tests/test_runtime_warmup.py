@@ -43,7 +43,7 @@ def test_no_kernel_compiles_after_warm_up(repo):
         kernels = daemon_dispatchers()
         assert len(kernels) > 20  # the scan really sees the kernels
         before = {name: len(d.signatures) for name, d in kernels.items()}
-        ctl.handshake()
+        ctl.handshake(sleep=emu.sleep)
         t = 0.0
         requests = [
             {"cmd": "hold"},
@@ -63,6 +63,7 @@ def test_no_kernel_compiles_after_warm_up(repo):
             ctl.request(req)
             for _ in range(700):
                 ctl.cycle(t)
+                emu.service()
                 t += ctl.period
         after = {name: len(d.signatures) for name, d in kernels.items()}
         compiled_late = {name: (before[name], n) for name, n in after.items() if n != before[name]}

@@ -5,7 +5,7 @@
 law kernel of the mode, saturate, encode and send the voltage command, fill the record, push it
 into the flight recorder), driven lock-step against the in-process emulator. Only the
 controller's share is timed: the emulator is serviced (plant step, encoder replies) before the
-timer starts, so its pumped link's receive finds the frames already waiting.
+timer starts, so the controller's receive finds the frames already waiting.
 
 :mod:`cpmctl.bench.realtime` has the real-time run against an emulator process.
 
@@ -64,14 +64,12 @@ def run_cycle(
     period = rt.loop.period
     emu = InProcessEmulator(load_emulator(emu_path))
     try:
-        link = emu.host_link  # a PumpedLink: its recv services the emulator when nothing is queued
         rec = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz)  # in memory: the daemon pushes every cycle
-        ctl = Controller(load_control(ctl_path), rt, link, recorder=rec)
-        ctl.handshake()
+        ctl = Controller(load_control(ctl_path), rt, emu.host_link, recorder=rec)
+        ctl.handshake(sleep=emu.sleep)  # lock-step: the handshake's waits are the emulator's turns
         reply = ctl.request({"cmd": "start", "path": PATH_NAME, "controller": controller})
         if not reply.get("ok"):
             raise BenchUnavailable(f"cycle: start refused: {reply.get('error')}")
-        pump, link.pump = link.pump, None  # from here the emulator runs only outside the timed region
         times = np.empty(cycles, dtype=np.int64)
         clock = time.perf_counter_ns
         for k in range(warmup + cycles):
@@ -81,7 +79,6 @@ def run_cycle(
             t1 = clock()
             if k >= warmup:
                 times[k - warmup] = t1 - t0
-        link.pump = pump
         mode = ctl.modes.mode.name
         faults = [f.code.name for f in ctl.faults]
     finally:

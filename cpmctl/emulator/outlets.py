@@ -5,35 +5,20 @@
                                  -> the host's decoder counts a CRC error
     slcan (pty)    the frame     a 't' line with a non-hex data digit      (slcan has no error
                                  -> the host's CanLink counts rx_malformed  frames: nothing)
-    CAN (virtual)  the frame     a protocol-violation error frame instead  a bus-off error frame
-                                 (a real bus destroys a frame whose CRC fails and signals it)
-    memory         the frame     the host link raises LinkBusError          LinkBusError bus_off
-                                 error_frame, as CanLink does
+    CAN (virtual,  the frame     a protocol-violation error frame instead  a bus-off error frame
+    memory)                      (a real bus destroys a frame whose CRC fails and signals it)
 
 The bytes of damaged frames start from the protocol's own encoding (serial framing, the slcan
-adapter's line); only the damage is added here.
+adapter's line); only the damage is added here. The outlet is chosen by the transport kind's
+``medium`` (:data:`cpmctl.transport.kinds.KINDS`), never by the type of the link.
 """
 
 from __future__ import annotations
-
-import can
 
 from cpmctl.emulator.faults import BUS_OFF, CORRUPT, SEND, Outgoing
 from cpmctl.transport import CanLink, PtyLink, SlcanPtyAdapter
 from cpmctl.transport.can_errors import CAN_ERR_BUSOFF, CAN_ERR_PROT
 from firmware_protocol import Frame, encode_serial_frame
-
-
-class ErrorFrameCanLink(CanLink):
-    """A CanLink that can also put an error frame on the bus (python-can passes SocketCAN-style
-    error frames through the virtual bus). Local shim: ``cpmctl.transport`` has no such API."""
-
-    def send_error_frame(self, error_class: int, data: bytes = bytes(8)) -> None:
-        if self._bus is None:
-            return
-        msg = can.Message(arbitration_id=error_class, data=data, is_error_frame=True, is_extended_id=False,
-                          check=False)
-        self._bus.send(msg, timeout=self.send_timeout)
 
 
 def corrupt_serial_bytes(encoded: bytes) -> bytes:
@@ -110,7 +95,7 @@ class SlcanOutlet(Outlet):
 
 
 class CanOutlet(Outlet):
-    link: ErrorFrameCanLink
+    link: CanLink
 
     def corrupt(self, frame: Frame) -> None:
         self.link.send_error_frame(CAN_ERR_PROT)
@@ -120,16 +105,12 @@ class CanOutlet(Outlet):
         return True
 
 
-def make_outlet(link) -> Outlet:
-    """The outlet for a device-side link."""
-    from cpmctl.emulator.memory_link import MemoryDeviceEnd, MemoryOutlet
+OUTLETS: dict[str, type[Outlet]] = {"can": CanOutlet, "slcan": SlcanOutlet, "serial": SerialOutlet}
 
-    if isinstance(link, MemoryDeviceEnd):
-        return MemoryOutlet(link)
-    if isinstance(link, PtyLink):
-        return SerialOutlet(link)
-    if isinstance(link, SlcanPtyAdapter):
-        return SlcanOutlet(link)
-    if isinstance(link, ErrorFrameCanLink):
-        return CanOutlet(link)
-    raise TypeError(f"no outlet for {type(link).__name__}")
+
+def make_outlet(medium: str, link) -> Outlet:
+    """The outlet for the device end ``link`` of a transport whose medium is ``medium``."""
+    try:
+        return OUTLETS[medium](link)
+    except KeyError:
+        raise ValueError(f"no outlet for medium {medium!r} (known: {', '.join(OUTLETS)})") from None

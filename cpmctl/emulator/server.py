@@ -26,12 +26,12 @@ import time
 
 from cpmctl.config.emulator import EmulatorConfig, FaultSpec
 from cpmctl.config.schema import build
-from cpmctl.emulator.choices import TRANSPORTS  # noqa: F401 - re-exported
+from cpmctl.emulator.choices import TRANSPORTS
 from cpmctl.emulator.device import CLOCKS, LOCKSTEP, EmulatedDevice
-from cpmctl.emulator.outlets import ErrorFrameCanLink, make_outlet
+from cpmctl.emulator.outlets import make_outlet
 from cpmctl.errors import CommandError, ConfigError, TransportError
 from cpmctl.ipc import JsonLineServer
-from cpmctl.transport import PtyLink, SlcanPtyAdapter
+from cpmctl.transport.kinds import KINDS
 
 TIMER_PERIOD = 0.001  # s: lock-step timer checks (watchdog on the wall clock, periodic STATUS)
 MAX_FRAMES_PER_PASS = 256
@@ -89,17 +89,14 @@ class EmulatorServer:
 
     # --- life cycle ------------------------------------------------------------------------------
     def start(self) -> EmulatorServer:
-        if self.transport != "virtual":
+        kind = KINDS[self.transport]
+        if kind.pty:
             check_link_path(self.link_path)
         try:
-            if self.transport == "serial":
-                self._link = PtyLink().open()
-            elif self.transport == "slcan":
-                self._link = SlcanPtyAdapter().open()
-            else:
-                self._link = ErrorFrameCanLink("virtual", self.link_path).open()
-            self._outlet = make_outlet(self._link)
-            if self.transport != "virtual":
+            # a pty kind makes a new pty (its path is linked below); a bus kind joins channel PATH
+            self._link = kind.open_device(None if kind.pty else self.link_path)
+            self._outlet = make_outlet(kind.medium, self._link)
+            if kind.pty:
                 self.slave_path = self._link.slave_path
                 make_symlink(self.slave_path, self.link_path)
                 self._own_symlink = True

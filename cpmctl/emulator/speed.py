@@ -82,6 +82,7 @@ def round_trip_seconds_per_cycle(cfg: EmulatorConfig, cycles: int, transport: st
         dec, asm = CountingDecoder(), CycleAssembler()
         link.send(encode(VersionRequest()))
         link.send(encode(DeviceCommand(CommandCode.ENABLE)))
+        emu.service()
         seq = 0
 
         def run() -> float:
@@ -90,6 +91,7 @@ def round_trip_seconds_per_cycle(cfg: EmulatorConfig, cycles: int, transport: st
             for _ in range(cycles):
                 link.send(encode(VoltageCommand(seq, _U)))
                 seq = (seq + 1) & 0xFF
+                emu.service()  # the device's turn: one plant period, the reply
                 while (frame := link.recv(0.0)) is not None:
                     msg = dec.decode(frame)
                     if msg is not None and hasattr(msg, "seq"):

@@ -68,7 +68,7 @@ def approach_metrics(t, dist, qd, wrist_speed, handover_index: int | None) -> di
 
 def _drive(control: ControlConfig, ctl: Controller, truth, path: str, duration_s: float, progress) -> dict:
     period = ctl.period
-    ctl.handshake()
+    truth.handshake(ctl)
     reply = ctl.request({"cmd": "start", "path": path, "controller": "robust", "speed": SPEED_M_S})
     if not reply.get("ok"):
         raise CpmError(f"approach/{path}: start refused: {reply.get('error')}")

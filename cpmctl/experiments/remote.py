@@ -7,7 +7,6 @@ The true state comes from the emulator's status socket after each cycle.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import dataclasses
 import os
@@ -19,50 +18,13 @@ import time
 import numpy as np
 import yaml
 
-from cpmctl.errors import CpmError, TransportError
+from cpmctl.errors import CpmError
 from cpmctl.ipc import JsonLineClient
-from cpmctl.transport import CanLink, Link, SerialLink
-from firmware_protocol import Frame, MsgId
+from cpmctl.transport.kinds import CROSS_PROCESS, kind_of
+from firmware_protocol import MsgId
 
 ENCODER_IDS = (int(MsgId.ENCODER_A), int(MsgId.ENCODER_B))
-
-
-class AwaitingLink(Link):
-    """Wraps a link so that, in lock-step, the caller can wait for a whole encoder cycle
-    (ENCODER_A and ENCODER_B) before the Controller's non-blocking receive drains it."""
-
-    def __init__(self, inner: Link):
-        super().__init__(f"await:{inner.name}")
-        self.inner = inner
-        self._buf: collections.deque[Frame] = collections.deque()
-
-    def _open_impl(self) -> None:
-        self.inner.open()
-
-    def _close_impl(self) -> None:
-        self.inner.close()
-
-    def _send_impl(self, frame: Frame) -> None:
-        self.inner.send(frame)
-
-    def _recv_impl(self, timeout):
-        if self._buf:
-            return self._buf.popleft()
-        return self.inner.recv(timeout)
-
-    def await_cycle(self, timeout: float = 2.0) -> None:
-        seen: set[int] = set()
-        deadline = time.monotonic() + timeout
-        while len(seen) < 2:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise TransportError(f"{self.inner.name}: no encoder cycle from the emulator within {timeout:g} s")
-            frame = self.inner.recv(left)
-            if frame is None:
-                continue
-            self._buf.append(frame)
-            if frame.can_id in ENCODER_IDS:
-                seen.add(frame.can_id)
+REPLY_TIMEOUT_S = 2.0  # the emulator process answers a cycle's command within this [s]
 
 
 def _plain(obj):
@@ -91,11 +53,14 @@ def write_scenario(emu_cfg, folder: str) -> str:
 
 
 class RemoteEmulator:
-    """`cpmctl emulator --clock lockstep` in a child process, with a controller-side link."""
+    """`cpmctl emulator --clock lockstep` in a child process; ``host_link`` is the controller's
+    end from the transport table (SerialLink, or CanLink on python-can's slcan)."""
 
     def __init__(self, emu_cfg, transport: str):
-        if transport not in ("serial", "slcan"):
-            raise CpmError(f"remote transport must be serial or slcan, got {transport!r}")
+        try:
+            kind = kind_of(transport, CROSS_PROCESS, "remote transport")
+        except ValueError as err:
+            raise CpmError(str(err)) from None
         self.transport = transport
         self._tmp = tempfile.TemporaryDirectory(prefix="cpmctl-exp-")
         d = self._tmp.name
@@ -131,13 +96,13 @@ class RemoteEmulator:
                 self.close()
                 raise CpmError(f"the emulator did not start: {self._log.read().strip()[-500:]}")
             time.sleep(0.05)
-        inner = (
-            SerialLink(self.link_path)
-            if transport == "serial"
-            else CanLink("slcan", self.link_path, bitrate=1_000_000, sleep_after_open=0.0)
-        )
-        self.host_link = AwaitingLink(inner).open()
+        self.host_link = kind.open_host(self.link_path)
         self.status_client = JsonLineClient(self.socket_path, timeout=5.0)
+
+    def await_cycle(self) -> None:
+        """Lock-step: block until the emulator's reply to this cycle's command (ENCODER_A and B)
+        is on the host link, for the controller's next non-blocking receive."""
+        self.host_link.await_frames(ENCODER_IDS, REPLY_TIMEOUT_S)
 
     def read(self):
         s = self.status_client.request({"cmd": "status"})

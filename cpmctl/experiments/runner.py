@@ -61,10 +61,14 @@ def with_start(emu_cfg: EmulatorConfig, q0: np.ndarray) -> EmulatorConfig:
 
 
 class _TruthInProcess:
-    """The plant's truth from the in-process emulator."""
+    """The lock-step driver of the in-process emulator, and the plant's truth from it: the only
+    caller of its ``service`` (the device's turn)."""
 
     def __init__(self, emu):
         self.emu = emu
+
+    def handshake(self, ctl: Controller) -> None:
+        ctl.handshake(sleep=self.emu.sleep)  # each wait of the handshake is the device's turn
 
     def after_cycle(self) -> None:
         self.emu.service()  # the plant takes this cycle's voltage command and advances
@@ -79,8 +83,11 @@ class _TruthRemote:
     def __init__(self, remote):
         self.remote = remote
 
+    def handshake(self, ctl: Controller) -> None:
+        ctl.handshake()  # the emulator process runs on its own: the handshake waits for it
+
     def after_cycle(self) -> None:
-        self.remote.host_link.await_cycle()
+        self.remote.await_cycle()
 
     def read(self):
         return self.remote.read()
@@ -128,6 +135,15 @@ def run_once(
         emu.close()
 
 
+def lockstep_reply_arrived(ctl: Controller) -> bool:
+    """Whether the cycle just run had a fresh encoder sample: in lock-step the device's reply to
+    the previous cycle's command. Lock-step has no deadline, so no cycle can be late; what it can
+    miss is that reply (dropped or damaged on the way, or a sample the estimator rejects). A cycle without it counts as
+    missed (``missed_cycles``). The first cycle is not counted: its state is the handshake's
+    sample, which no cycle has used yet."""
+    return ctl.sup.stale == 0
+
+
 def _start_request(ctl: Controller, exp: Experiment, spec: RunSpec) -> None:
     req = {"cmd": "start", "path": exp.path, "controller": spec.controller, "speed": exp.speed_m_s}
     if spec.trajectory_start is not None:
@@ -139,7 +155,7 @@ def _start_request(ctl: Controller, exp: Experiment, spec: RunSpec) -> None:
 
 def _drive(control, ctl: Controller, truth, exp: Experiment, spec: RunSpec, duration_s: float, progress):
     period = ctl.period
-    ctl.handshake()
+    truth.handshake(ctl)
     _start_request(ctl, exp, spec)
     n = int(round(duration_s / period))
     t = np.arange(n) * period
@@ -151,8 +167,10 @@ def _drive(control, ctl: Controller, truth, exp: Experiment, spec: RunSpec, dura
     from cpmctl.control import layout as CL
 
     step = max(1, n // 100)
+    missed = 0
     for k in range(n):
         ctl.cycle(ctl.now + period if k else ctl.now)
+        missed += k > 0 and not lockstep_reply_arrived(ctl)
         truth.after_cycle()
         q, qd, v = truth.read()
         q_true[k] = q
@@ -179,7 +197,7 @@ def _drive(control, ctl: Controller, truth, exp: Experiment, spec: RunSpec, dura
     status = ctl.status()
     metrics["faults"] = len(status.get("faults", []))
     metrics["fault_reasons"] = [f.get("reason", "") for f in status.get("faults", [])]
-    metrics["missed_cycles"] = int(status.get("loop", {}).get("missed_cycles", 0) or 0)
+    metrics["missed_cycles"] = missed
     metrics["cycles"] = n
     metrics["final_mode"] = Mode(int(ctl.modes.mode)).name
     return metrics, trace

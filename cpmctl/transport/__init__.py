@@ -3,24 +3,39 @@
 The rest of the code never touches ``can.Message`` or raw serial bytes.
 
     Link             the base class (open, send, recv, close, counters, context manager)
-    CanLink          any python-can interface (socketcan, slcan, virtual, ...)
+    CanLink          any python-can interface (socketcan, slcan, virtual, a MemoryBus, ...)
     SerialLink       COBS + CRC frames over pyserial (device path, pty path, loop://)
     PtyLink          the device end of a serial link on a new pty (emulator side)
     SlcanPtyAdapter  the device end of an slcan adapter on a new pty (emulator side)
     make_link        a link from the transport config
-    open_link_pair   a connected (host, device) pair: virtual, slcan or serial
+    KINDS            the transport kinds of SIL runs and their two ends (kinds.py)
+    open_link_pair   a connected (host, device) pair of a kind
+
+The names are imported on first use, so that ``cpmctl.transport.kinds`` (read by the CLI's
+argument parsers) does not pull in python-can and pyserial.
 """
 
-from .base import Link
-from .can_link import CanLink
-from .errors import LinkBusError, LinkClosedError, LinkOpenError
-from .factory import make_link
-from .pairs import PAIR_KINDS, open_link_pair
-from .pty_link import PtyLink
-from .serial_link import SerialLink
-from .slcan_adapter import SlcanAdapterCore, SlcanPtyAdapter
+from __future__ import annotations
 
-__all__ = [
-    "CanLink", "Link", "LinkBusError", "LinkClosedError", "LinkOpenError", "PAIR_KINDS",
-    "PtyLink", "SerialLink", "SlcanAdapterCore", "SlcanPtyAdapter", "make_link", "open_link_pair",
-]
+import importlib
+
+_EXPORTS = {
+    "Link": "base", "CanLink": "can_link", "LinkBusError": "errors", "LinkClosedError": "errors",
+    "LinkOpenError": "errors", "make_link": "factory", "KINDS": "kinds", "PAIR_KINDS": "kinds",
+    "open_link_pair": "kinds", "PtyLink": "pty_link", "SerialLink": "serial_link",
+    "SlcanAdapterCore": "slcan_adapter", "SlcanPtyAdapter": "slcan_adapter",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -9,14 +9,20 @@ within ``timeout`` seconds (0: poll; None: wait forever). It raises only for rea
 (:class:`LinkBusError` for a counted bus event, :class:`LinkClosedError`). ``recv_or_raise``
 turns the timeout into :class:`TransportTimeout`. One thread may send while another receives;
 two threads must not receive on the same link.
+
+Lock-step across processes (``await_frames``): the driver of the run blocks until the device's
+reply to this cycle's command has arrived; the frames read meanwhile are kept, in order, for the
+controller's own non-blocking receive (no wrapper link: the controller still reads this link).
 """
 
 from __future__ import annotations
 
 import math
 import threading
+import time
 import weakref
 from abc import ABC, abstractmethod
+from collections import deque
 
 from cpmctl.errors import TransportTimeout
 from firmware_protocol import Frame
@@ -34,6 +40,7 @@ class Link(ABC):
         self.name = name
         self._is_open = False
         self._counters: dict[str, int] = {"tx_frames": 0, "rx_frames": 0}
+        self._held: deque[Frame] = deque()  # read by await_frames, not yet received
         # tap(frame, sent): sees every frame sent and received (cpmctl daemon --can-log); it must
         # not block (see cpmctl.transport.can_log)
         self.tap = None
@@ -53,6 +60,7 @@ class Link(ABC):
         if not self._is_open:
             return
         self._is_open = False
+        self._held.clear()
         with _OPEN_LOCK:
             _OPEN_LINKS.discard(self)
         self._close_impl()
@@ -79,7 +87,7 @@ class Link(ABC):
             raise LinkClosedError(self.name, "receive")
         if timeout is not None and not (timeout >= 0.0 and math.isfinite(timeout)):
             raise ValueError(f"{self.name}: recv timeout must be >= 0 s or None ({timeout!r})")
-        frame = self._recv_impl(timeout)
+        frame = self._held.popleft() if self._held else self._recv_impl(timeout)
         if frame is not None:
             self._counters["rx_frames"] += 1
             if self.tap is not None:
@@ -92,6 +100,24 @@ class Link(ABC):
         if frame is None:
             raise TransportTimeout(f"{self.name}: no frame within {timeout:g} s")
         return frame
+
+    def await_frames(self, can_ids, timeout: float) -> None:
+        """Block until a frame of every id in ``can_ids`` has arrived since the last call (or
+        :class:`TransportTimeout` after ``timeout`` s), keeping every frame read for the next
+        ``recv`` calls, which return them first, in order (lock-step pacing, see above)."""
+        if not self._is_open:
+            raise LinkClosedError(self.name, "receive")
+        missing = set(can_ids)
+        deadline = time.monotonic() + timeout
+        while missing:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                raise TransportTimeout(f"{self.name}: no frame {', '.join(hex(i) for i in sorted(missing))} "
+                                       f"within {timeout:g} s")
+            frame = self._recv_impl(left)
+            if frame is not None:
+                self._held.append(frame)
+                missing.discard(frame.can_id)
 
     @property
     def counters(self) -> dict[str, int]:

@@ -57,10 +57,14 @@ class CanLink(Link):
     difference: a line that is not ASCII is line noise, counted as ``rx_malformed``, where
     python-can's own reading raises a read error (``rx_error``, which would end the session).
     A python-can without that queue keeps the byte-at-a-time path (``slcan_batched`` False).
+
+    ``bus``: a python-can bus the caller built (e.g. a :class:`~cpmctl.transport.memory_bus.MemoryBus`)
+    instead of ``can.Bus(interface, channel)``; the link owns it from ``open`` and shuts it down
+    on ``close`` (it cannot be opened again).
     """
 
     def __init__(self, interface: str, channel: str, bitrate: int | None = None, *,
-                 send_timeout: float = 0.2, **bus_kwargs):
+                 send_timeout: float = 0.2, bus: can.BusABC | None = None, **bus_kwargs):
         super().__init__(f"can:{interface}:{channel}")
         self.interface = interface
         self.channel = channel
@@ -69,6 +73,8 @@ class CanLink(Link):
         if interface == "slcan" and "://" not in channel:  # a device path: it has a descriptor
             bus_kwargs.setdefault("timeout", 0.0)
         self._bus_kwargs = bus_kwargs
+        self._given_bus = bus
+        self._was_given = bus is not None
         self._bus: can.BusABC | None = None
         self._wait_fd: int | None = None  # slcan with timeout 0: select(2) on it to wait
         self._slcan_queue = None  # python-can's line queue, when lines are read in one go
@@ -78,6 +84,11 @@ class CanLink(Link):
         kwargs = dict(self._bus_kwargs)
         if self.bitrate is not None:
             kwargs["bitrate"] = self.bitrate
+        if self._given_bus is not None:
+            self._bus, self._given_bus = self._given_bus, None
+            return
+        if self._was_given:  # the caller's bus was shut down by close()
+            raise LinkOpenError(self.name, "the bus this link was given has been shut down")
         try:
             self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
         except Exception as err:  # backends raise CanError, OSError, ValueError, ImportError...
