@@ -23,6 +23,7 @@ from cpmctl.config.robot import ACTUATORS  # noqa: E402
 from cpmctl.config.yamlio import read_yaml  # noqa: E402
 from cpmctl.emulator.engine_pinocchio import PinocchioPlant  # noqa: E402
 from cpmctl.emulator.plant import TruePlant, make_plant  # noqa: E402
+from cpmctl.emulator.stability import check_scenario_physics  # noqa: E402
 from cpmctl.errors import ConfigError  # noqa: E402
 
 
@@ -120,8 +121,8 @@ def test_engine_choice_and_structure_rules(repo, monkeypatch):
         emulator_from_dict(data, src)
     data["structure"] = {"motor_resistance": [50.0, 2, 2, 2], "motor_inductance": [0.1, 0, 0, 0]}
     with pytest.raises(ConfigError, match=r"structure.motor_resistance\[0\].*back-EMF"):
-        emulator_from_dict(data, src)
+        check_scenario_physics(emulator_from_dict(data, src))  # the engine's checks need its physics
     data["structure"] = {}
     monkeypatch.setitem(sys.modules, "pinocchio", None)  # as if 'pin' were not installed
     with pytest.raises(ConfigError, match="plant.engine.*pip install 'cpmctl\\[pinocchio\\]'"):
-        emulator_from_dict(data, src)
+        check_scenario_physics(emulator_from_dict(data, src))

@@ -81,7 +81,7 @@ def test_a_lock_contact_too_stiff_for_the_motor_side_is_a_config_error(cfgs):
     """On an elastic axis the lock's spring acts on the light motor side (the waist rotor, n^2 J_rot
     = 0.2 kg m^2 at the joint), not on the whole joint inertia: 8e6 N m/rad rings at
     sqrt(8e6 / 0.2) = 6.3e3 rad/s, h omega = 1.26 at h = 0.2 ms; 40 substeps (h = 25 us) are fine."""
-    from cpmctl.emulator import structural as T
+    from cpmctl.emulator import stability as T  # the step checks of both engines
     from cpmctl.errors import ConfigError
 
     cfg = cfgs["emulator-structural"]

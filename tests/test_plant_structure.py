@@ -15,6 +15,7 @@ pytest.importorskip("pinocchio")
 from cpmctl.config.emulator import load_emulator  # noqa: E402
 from cpmctl.emulator import structural as T  # noqa: E402
 from cpmctl.emulator.engine_pinocchio import PinocchioPlant  # noqa: E402
+from cpmctl.emulator.stability import check_transmission_stability  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -115,9 +116,9 @@ def test_a_transmission_too_stiff_for_the_step_is_a_config_error(structural):
 
     too_stiff = with_structure(structural, screw_stiffness=(2.0e7, 2.0e7, 2.0e8))
     with pytest.raises(ConfigError, match=r"structure.screw_stiffness\[2\].*plant.substeps"):
-        T.check_transmission_stability(too_stiff)
+        check_transmission_stability(too_stiff)
     finer = dataclasses.replace(too_stiff, plant=dataclasses.replace(too_stiff.plant, substeps=40))
-    T.check_transmission_stability(finer)  # the same spring at an 8x finer step is fine
+    check_transmission_stability(finer)  # the same spring at an 8x finer step is fine
 
 
 def test_sweep_draws_the_structure_within_its_ranges_and_keeps_it_physical(structural):

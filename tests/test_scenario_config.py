@@ -79,7 +79,7 @@ CASES = [
 def test_bad_scenario(tmp_path, repo, good, what, key, value, message):
     path = write(tmp_path, repo, edit(good, key, value))
     with pytest.raises(ConfigError) as err:
-        load_emulator(str(path))
+        check_file(str(path), "emulator")  # what `cpmctl config check` runs: the schema and the physics
     assert str(err.value).startswith(f"{path}: ")
     assert message in str(err.value)
 

@@ -16,6 +16,7 @@ import pytest
 
 from cpmctl.config.emulator import emulator_from_dict, load_emulator
 from cpmctl.emulator.plant import TruePlant
+from cpmctl.emulator.stability import check_scenario_physics
 from cpmctl.errors import ConfigError
 
 
@@ -159,7 +160,9 @@ def _scenario(repo, **lock):
 
     data = yaml.safe_load((repo / "config" / "emulator.yaml").read_text())
     data["self_locking"].update(lock)
-    return emulator_from_dict(data, str(repo / "config" / "emulator.yaml"))
+    cfg = emulator_from_dict(data, str(repo / "config" / "emulator.yaml"))
+    check_scenario_physics(cfg)  # the contact stiffness against the step needs the plant
+    return cfg
 
 
 def test_bad_self_locking_keys_are_named(repo):

@@ -118,11 +118,11 @@ class Plan:
 def plan_from_args(args: argparse.Namespace) -> Plan:
     """Validate everything before any child starts; a bad argument is a CommandError."""
     from cpmctl.config.controller import load_controller
-    from cpmctl.config.emulator import load_emulator
+    from cpmctl.emulator.stability import load_checked
 
     ctl_path, emu_path = shipped_config("controller.yaml"), shipped_config("emulator.yaml")
     cfg = load_controller(str(ctl_path))
-    load_emulator(str(emu_path))
+    load_checked(str(emu_path))
     path = args.path if args.path is not None else next(iter(cfg.paths))
     if path not in cfg.paths:
         raise CommandError(f"demo: --path: unknown path {path!r} (known in {ctl_path}: {', '.join(cfg.paths)})")

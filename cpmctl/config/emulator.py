@@ -4,8 +4,11 @@ A scenario names the nominal model (``plant.model``, a ``cpm.yaml`` relative to 
 and says how the true robot differs from it: scaled link masses and inertias, shifted centres of
 mass, weaker motors, more damping, the actuators' extension-dependent inertia, friction in every
 joint, encoder quantisation and noise, transport latency, the firmware's timing and scripted
-faults. :func:`load_emulator` validates everything, including the friction law's numerical
-stability at the integrator step, so ``cpmctl config check`` catches a scenario that would blow up.
+faults. :func:`load_emulator` validates the file: every key, rule and range, the nominal model it
+names, the start pose against that model's joint limits. It runs no plant physics: whether the
+force laws are stable at the integrator step is checked where the plant is built
+(:func:`cpmctl.emulator.stability.check_scenario_physics`, run by every emulated device and by
+``cpmctl config check``), so a scenario that would blow up never runs.
 
 Units are SI. Joint lists are ordered waist, shoulder, elbow, wrist.
 """
@@ -282,7 +285,7 @@ def emulator_from_dict(data: Any, source: str) -> EmulatorConfig:
 
 
 def finish_emulator(cfg: EmulatorConfig, source: str) -> EmulatorConfig:
-    """Load the nominal model, then check what needs it: joint ranges and integrator stability."""
+    """Load the nominal model, then check what needs it: the start pose and the thread angles."""
     from cpmctl.config import load_robot  # the nominal model file
 
     model_path = resolve_relative(source, cfg.plant.model)
@@ -296,13 +299,6 @@ def finish_emulator(cfg: EmulatorConfig, source: str) -> EmulatorConfig:
     cfg = dataclasses.replace(cfg, source=source, robot=robot, faults=faults)
     _check_initial_pose(cfg)
     _check_lead_angles(cfg)
-    from cpmctl.emulator.stability import check_friction_stability  # needs the model kernels
-
-    check_friction_stability(cfg)
-    if cfg.plant.engine == "pinocchio":
-        from cpmctl.emulator.structural import check_engine  # pinocchio present, structure physical
-
-        check_engine(cfg)
     return cfg
 
 

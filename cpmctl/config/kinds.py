@@ -17,7 +17,7 @@ from cpmctl.errors import ConfigError
 KINDS: dict[str, tuple[str, str]] = {
     "robot": ("geometry", "cpmctl.config:load_robot"),
     "controller": ("controllers", "cpmctl.config.controller:load_controller"),
-    "emulator": ("plant", "cpmctl.config.emulator:load_emulator"),
+    "emulator": ("plant", "cpmctl.emulator.stability:load_checked"),  # the schema, then the plant's physics
 }
 
 

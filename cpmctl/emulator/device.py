@@ -33,6 +33,7 @@ from cpmctl.emulator.firmware import FirmwareTiming, FirmwareTwin
 from cpmctl.emulator.host_clock import HostGapClock
 from cpmctl.emulator.plant import make_plant
 from cpmctl.emulator.sensors import EncoderModel
+from cpmctl.emulator.stability import check_scenario_physics
 from firmware_protocol import DeviceState, Fault, Frame, MsgId, encode
 
 MAX_CATCH_UP = 100  # real-time: at most this many periods owed at once; beyond, the clock resyncs
@@ -47,6 +48,7 @@ class EmulatedDevice:
             raise ValueError(f"clock must be one of {CLOCKS}, got {clock!r}")
         self.cfg = cfg
         self.clock = clock
+        check_scenario_physics(cfg)  # a plant too stiff for its integrator step is never built
         self.plant = make_plant(cfg)
         fw = cfg.firmware
         self.firmware = FirmwareTwin(FirmwareTiming(fw.watchdog_timeout, fw.status_period, fw.firmware_build,

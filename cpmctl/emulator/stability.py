@@ -9,20 +9,42 @@ torsional k, c at the waist). Each acts through the joint's effective
 inverse inertia [M^-1]_ii, whose largest value over the workspace is sampled here. The check
 keeps a margin (h lambda <= 1, h omega <= 1) so stick-slip and end-stop contact never excite
 the integrator.
+
+:func:`check_scenario_physics` is every check of a loaded scenario that needs the plant's
+physics (the schema module, :mod:`cpmctl.config.emulator`, runs none): every
+:class:`~cpmctl.emulator.device.EmulatedDevice` runs it before it builds its plant, and
+``cpmctl config check`` through :func:`load_checked`.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
-from cpmctl.config.emulator import EmulatorConfig
+from cpmctl.config.emulator import EmulatorConfig, load_emulator
 from cpmctl.config.robot import JOINTS
+from cpmctl.emulator.structural import C_TR, ELASTIC, K_TR, M_ROT, NS, RES
 from cpmctl.errors import ConfigError
 
 STABILITY_MARGIN = 1.0  # allowed h * lambda and h * omega (RK4 limits: 2.78 and 2.83)
 _GRID = 6  # samples per pitch joint over its range
+
+
+def check_scenario_physics(cfg: EmulatorConfig) -> None:
+    """ConfigError naming the key unless the plant can be integrated at its step (and, for the
+    pinocchio engine, the library is there and the structure is physical)."""
+    check_friction_stability(cfg)
+    if cfg.plant.engine == "pinocchio":
+        check_engine(cfg)
+
+
+def load_checked(path: str) -> EmulatorConfig:
+    """A scenario file loaded and checked completely (``cpmctl config check``)."""
+    cfg = load_emulator(path)
+    check_scenario_physics(cfg)
+    return cfg
 
 
 def max_inverse_inertia(plant) -> tuple[np.ndarray, np.ndarray]:
@@ -100,3 +122,70 @@ def check_lock_stability(cfg: EmulatorConfig, h: float, inv: np.ndarray, stop: n
         if h * c * gain > STABILITY_MARGIN:
             raise ConfigError(cfg.source, key_c, f"{name} drive: contact damping {c:g} is too stiff for the "
                               f"step {h:g} s (h lambda = {h * c * gain:.3g} > {STABILITY_MARGIN:g})")
+
+
+def check_engine(cfg: EmulatorConfig) -> None:
+    """The checks of a pinocchio scenario: the library is there, the motor split is physical,
+    the elastic transmissions are stable at the integrator step."""
+    from cpmctl.emulator.pin_chain import import_pinocchio
+
+    import_pinocchio(cfg.source)
+    if any(cfg.structure.screw_stiffness) or cfg.structure.worm_stiffness or any(cfg.structure.motor_inductance):
+        check_transmission_stability(cfg)
+
+
+def check_transmission_stability(cfg: EmulatorConfig) -> None:
+    """ConfigError naming the key when a transmission spring (h omega) or damper (h lambda) or an
+    armature (h R / L) is too stiff for the RK4 step h. Each elastic axis is two masses on a spring:
+    omega^2 = k (1/m_rot + 1/m_load), lambda = c (1/m_rot + 1/m_load), with 1/m_load the largest
+    arm-side inverse inertia on the load coordinate over the joint-limit box (its rotor removed)."""
+    from cpmctl.emulator.engine_pinocchio import PinocchioPlant  # needs pinocchio: only for that engine
+
+    plant = PinocchioPlant(cfg)
+    S, h = plant.S, cfg.substep
+    lim = [getattr(plant.params.joint_limits, n) for n in JOINTS]
+    inv_load = np.zeros(4)
+    for q234 in itertools.product(*[np.linspace(lo, hi, _GRID) for lo, hi in lim[1:]]):
+        q = np.array([0.0, *q234])
+        M, _ = plant.reduced_terms(q, np.zeros(4))
+        slope = np.r_[1.0, plant._gs]  # d(load coordinate)/dq
+        for i in range(4):
+            M[i, i] -= S[NS * i + M_ROT] * slope[i] ** 2
+        inv_load = np.maximum(inv_load, np.diag(np.linalg.inv(M)) * slope**2)
+    st = cfg.structure
+    for i in range(4):
+        base = NS * i
+        if st.motor_inductance[i] > 0 and h * S[base + RES] / st.motor_inductance[i] > STABILITY_MARGIN:
+            raise ConfigError(cfg.source, f"structure.motor_inductance[{i}]",
+                              f"L/R = {st.motor_inductance[i] / S[base + RES]:.3g} s is too short for the integrator "
+                              f"step {h:.3g} s (h R/L must be <= {STABILITY_MARGIN:g}); raise plant.substeps")
+        if S[base + ELASTIC] == 0.0:
+            continue
+        inv = inv_load[i] + 1.0 / S[base + M_ROT]
+        key = "worm" if i == 0 else "screw"
+        idx = "" if i == 0 else f"[{i - 1}]"
+        # the self-locking contact sits on the motor side (engine_pinocchio.lock_coordinates_k), in
+        # parallel to ground: by Weyl's inequality omega^2 <= k_tr (1/m_rot + 1/m_load) + k_lock / m_rot
+        k_lock, c_lock = _lock_contact(cfg, i)
+        for section, what, value in (
+            ("structure", f"{key}_stiffness{idx}", h * math.sqrt(S[base + K_TR] * inv)),
+            ("structure", f"{key}_damping{idx}", h * S[base + C_TR] * inv),
+            ("self_locking", f"{key}_stiffness", h * math.sqrt(k_lock / S[base + M_ROT])),
+            ("self_locking", f"{key}_damping", h * c_lock / S[base + M_ROT]),
+            ("structure", f"{key}_stiffness{idx}", h * math.sqrt(S[base + K_TR] * inv + k_lock / S[base + M_ROT])),
+            ("structure", f"{key}_damping{idx}", h * (S[base + C_TR] * inv + c_lock / S[base + M_ROT])),
+        ):
+            if value > STABILITY_MARGIN:
+                raise ConfigError(cfg.source, f"{section}.{what}",
+                                  f"{JOINTS[i]}: h x rate = {value:.3g} at the integrator step {h:.3g} s (arm-side "
+                                  f"inverse inertia up to {inv_load[i]:.3g}, with the self-locking contact on the "
+                                  f"motor side); must be <= {STABILITY_MARGIN:g}: "
+                                  f"soften it or raise plant.substeps")
+
+
+def _lock_contact(cfg: EmulatorConfig, i: int) -> tuple[float, float]:
+    """(k, c) of axis i's self-locking contact on its motor side, load units; (0, 0) when off."""
+    sl = cfg.self_locking
+    if not sl.enabled:
+        return 0.0, 0.0
+    return (sl.worm_stiffness, sl.worm_damping) if i == 0 else (sl.screw_stiffness, sl.screw_damping)

@@ -109,7 +109,7 @@ def run_sweep(
 
     check = check_friction_stability
     if base.structure.present:
-        from cpmctl.emulator.structural import check_transmission_stability
+        from cpmctl.emulator.stability import check_transmission_stability
 
         check = lambda c: (check_friction_stability(c), check_transmission_stability(c))  # noqa: E731
     for i in range(samples):
