@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import os
 import select
-import time
 import tty
 
-from .errors import LinkClosedError
+from .errors import LinkClosedError, LinkOpenError
+from .nonblocking import write_all
 
 
 class PtyEnd:
@@ -55,33 +55,42 @@ class PtyEnd:
 
     def write(self, data: bytes, timeout: float) -> int:
         """Write ``data``, waiting up to ``timeout`` for room. Returns the number of bytes NOT
-        written (0: all written). A peer that stops reading fills the pty (~20 KB on Linux);
-        then the write gives up rather than block the caller's loop."""
-        view = memoryview(data)
-        deadline = None
-        while view:
-            try:
-                n = os.write(self._master, view)
-            except BlockingIOError:
-                n = 0
-            view = view[n:]
-            if not view:
-                break
-            if deadline is None:
-                deadline = time.monotonic() + timeout
-            remaining = deadline - time.monotonic()
-            if remaining <= 0.0 or not select.select([], [self._master], [], remaining)[1]:
-                break
-        return len(view)
+        written (0: all written): see :func:`~cpmctl.transport.nonblocking.write_all`."""
+        return write_all(self._master, data, timeout)
 
 
 class PtyDeviceEnd:
     """Mixin for the links that ARE the device end of a pty (``self._pty``: a :class:`PtyEnd` or
-    None, ``self.write_timeout``): reading it, closing it, and raw byte injection for SIL fault
-    tests."""
+    None, ``self.write_timeout``): opening it, reading it, closing it, and raw byte injection for
+    SIL fault tests."""
 
     _pty: PtyEnd | None
     write_timeout: float
+    slave_path: str | None
+
+    def _open_pty(self, kind: str) -> None:
+        """A new pty; the link is named ``kind:slave path``. LinkOpenError if none can be made."""
+        try:
+            self._pty = PtyEnd()
+        except OSError as err:
+            raise LinkOpenError(kind, f"openpty failed: {err}") from err
+        self.slave_path = self._pty.slave_path
+        self.name = f"{kind}:{self.slave_path}"
+
+    def _write_pty(self, data: bytes) -> None:
+        """Write ``data`` to the peer; LinkBusError ``tx_error`` if the pty fails, ``tx_buffer_full``
+        if the peer does not read (after :meth:`_short_write`)."""
+        try:
+            left = self._pty.write(data, self.write_timeout)  # type: ignore[union-attr]
+        except OSError as err:
+            raise self._bus_error("tx_error", f"write failed: {err}") from err  # type: ignore[attr-defined]
+        if left:
+            self._short_write(left, len(data))
+            raise self._bus_error("tx_buffer_full", f"the peer is not reading: {left} of "  # type: ignore[attr-defined]
+                                                    f"{len(data)} bytes not written")
+
+    def _short_write(self, left: int, total: int) -> None:
+        """Called when ``left`` of ``total`` bytes could not be written (a hook)."""
 
     def _read_bytes(self, timeout: float | None) -> bytes:
         try:

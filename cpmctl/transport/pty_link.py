@@ -6,7 +6,6 @@ The emulator (or a test) opens a ``PtyLink``; the controller opens
 
 from __future__ import annotations
 
-from .errors import LinkOpenError
 from .framed_stream import FramedStreamLink
 from .pty_end import PtyDeviceEnd, PtyEnd
 
@@ -22,19 +21,8 @@ class PtyLink(PtyDeviceEnd, FramedStreamLink):
         self.slave_path: str | None = None
 
     def _open_impl(self) -> None:
-        try:
-            self._pty = PtyEnd()
-        except OSError as err:
-            raise LinkOpenError("pty", f"openpty failed: {err}") from err
-        self.slave_path = self._pty.slave_path
-        self.name = f"pty:{self.slave_path}"
+        self._open_pty("pty")
         self._reset_stream()
 
     def _write_bytes(self, data: bytes) -> None:
-        try:
-            left = self._pty.write(data, self.write_timeout)
-        except OSError as err:
-            raise self._bus_error("tx_error", f"write failed: {err}") from err
-        if left:
-            raise self._bus_error("tx_buffer_full", f"the peer is not reading: {left} of "
-                                                    f"{len(data)} bytes not written")
+        self._write_pty(data)

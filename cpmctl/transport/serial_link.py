@@ -12,6 +12,7 @@ import serial
 
 from .errors import LinkOpenError
 from .framed_stream import FramedStreamLink
+from .nonblocking import write_all
 
 _POLL = 0.0002  # s, for URL handlers without a file descriptor (loop://)
 _READ_CHUNK = 4096  # bytes per read(2): ~100 frames
@@ -113,21 +114,10 @@ class SerialLink(FramedStreamLink):
     def _write_fd(self, data: bytes) -> None:
         # Straight to the (non-blocking) descriptor: pyserial's own write raises a timeout
         # even for a completed write when the thread was descheduled past write_timeout.
-        view = memoryview(data)
-        deadline = None
-        while view:
-            try:
-                n = os.write(self._fd, view)
-            except BlockingIOError:
-                n = 0
-            except OSError as err:
-                raise self._bus_error("tx_error", f"write failed: {err}") from err
-            view = view[n:]
-            if not view:
-                return
-            if deadline is None:
-                deadline = time.monotonic() + self.write_timeout
-            remaining = deadline - time.monotonic()
-            if remaining <= 0.0 or not select.select([], [self._fd], [], remaining)[1]:
-                raise self._bus_error("tx_buffer_full", f"{len(view)} of {len(data)} bytes not "
-                                                        f"written within {self.write_timeout:g} s")
+        try:
+            left = write_all(self._fd, data, self.write_timeout)
+        except OSError as err:
+            raise self._bus_error("tx_error", f"write failed: {err}") from err
+        if left:
+            raise self._bus_error("tx_buffer_full", f"{left} of {len(data)} bytes not "
+                                                    f"written within {self.write_timeout:g} s")

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from firmware_protocol import Frame
 
-from .errors import LinkOpenError
 from .framed_stream import ByteStreamLink
 from .pty_end import PtyDeviceEnd, PtyEnd
 
@@ -172,12 +171,7 @@ class SlcanPtyAdapter(PtyDeviceEnd, ByteStreamLink):
         return out
 
     def _open_impl(self) -> None:
-        try:
-            self._pty = PtyEnd()
-        except OSError as err:
-            raise LinkOpenError("slcan-adapter", f"openpty failed: {err}") from err
-        self.slave_path = self._pty.slave_path
-        self.name = f"slcan-adapter:{self.slave_path}"
+        self._open_pty("slcan-adapter")
         self.core = SlcanAdapterCore(self._version, self._serial_number)
         self._ready.clear()
 
@@ -198,11 +192,7 @@ class SlcanPtyAdapter(PtyDeviceEnd, ByteStreamLink):
             # line onto it (python-can then drops or counts the stub)
             data = b"\r" + data
             self._torn = False
-        try:
-            left = self._pty.write(data, self.write_timeout)
-        except OSError as err:
-            raise self._bus_error("tx_error", f"write failed: {err}") from err
-        if left:
-            self._torn = left < len(data)
-            raise self._bus_error("tx_buffer_full", f"the host is not reading: {left} of "
-                                                    f"{len(data)} bytes not written")
+        self._write_pty(data)
+
+    def _short_write(self, left: int, total: int) -> None:
+        self._torn = left < total  # part of a line went out
