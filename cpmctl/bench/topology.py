@@ -17,9 +17,10 @@ from pathlib import Path
 
 from cpmctl.bench.cycle import BenchUnavailable, _log
 from cpmctl.cli.children import Child, ChildFailed, wait_notify_ready, wait_until
+from cpmctl.transport.kinds import CROSS_PROCESS
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-TRANSPORTS = ("serial", "slcan")  # the links a separate emulator process is reached over
+TRANSPORTS = CROSS_PROCESS  # the links a separate emulator process is reached over (transport/kinds.py)
 
 
 def check_transport(transport: str, runs: int = 1) -> None:

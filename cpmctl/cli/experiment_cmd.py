@@ -15,8 +15,9 @@ import os
 import sys
 
 from cpmctl.errors import CommandError
+from cpmctl.transport.kinds import KINDS
 
-TRANSPORTS = ("virtual", "memory", "serial", "slcan")
+TRANSPORTS = ("virtual", *(k for k in KINDS if k != "virtual"))  # the one table; virtual first: the default
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -43,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--transport",
         choices=TRANSPORTS,
         default="virtual",
-        help="virtual: in-process python-can virtual bus (default); memory: in-process queues; "
+        help="virtual: in-process python-can virtual bus (default); memory: an in-process MemoryBus; "
         "serial/slcan: the emulator in another process on a pty",
     )
     p.add_argument("--samples", type=int, default=20, metavar="N", help="robustness-sweep: random plants")
