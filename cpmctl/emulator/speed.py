@@ -8,9 +8,9 @@ period (1 kHz by default):
 * ``plant``: the true plant alone (TruePlant.step: one numba call per period; or the scenario's engine);
 * ``emulator``: one whole lock-step cycle of the emulated device, from a VOLTAGE_CMD frame in to
   the encoder frames out (firmware twin, encoders, faults, codec on the emulator's side);
-* ``round_trip``: also the host's side through the protocol codec and the in-memory link
-  (encode the command, decode and join the reply), and ``round_trip_virtual`` the same over a
-  python-can virtual bus.
+* ``round_trip``: also the host's side through the protocol codec and the ``memory`` transport
+  (CanLinks on a MemoryBus: encode the command, decode and join the reply), and
+  ``round_trip_virtual`` the same over a python-can virtual bus.
 """
 
 from __future__ import annotations
