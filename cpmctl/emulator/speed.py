@@ -8,9 +8,9 @@ period (1 kHz by default):
 * ``plant``: the true plant alone (TruePlant.step: one numba call per period; or the scenario's engine);
 * ``emulator``: one whole lock-step cycle of the emulated device, from a VOLTAGE_CMD frame in to
   the encoder frames out (firmware twin, encoders, faults, codec on the emulator's side);
-* ``round_trip``: also the host's side through the protocol codec and the in-memory link
-  (encode the command, decode and join the reply), and ``round_trip_virtual`` the same over a
-  python-can virtual bus.
+* ``round_trip``: also the host's side through the protocol codec and the ``memory`` transport
+  (CanLinks on a MemoryBus: encode the command, decode and join the reply), and
+  ``round_trip_virtual`` the same over a python-can virtual bus.
 """
 
 from __future__ import annotations
@@ -82,6 +82,7 @@ def round_trip_seconds_per_cycle(cfg: EmulatorConfig, cycles: int, transport: st
         dec, asm = CountingDecoder(), CycleAssembler()
         link.send(encode(VersionRequest()))
         link.send(encode(DeviceCommand(CommandCode.ENABLE)))
+        emu.service()
         seq = 0
 
         def run() -> float:
@@ -90,6 +91,7 @@ def round_trip_seconds_per_cycle(cfg: EmulatorConfig, cycles: int, transport: st
             for _ in range(cycles):
                 link.send(encode(VoltageCommand(seq, _U)))
                 seq = (seq + 1) & 0xFF
+                emu.service()  # the device's turn: one plant period, the reply
                 while (frame := link.recv(0.0)) is not None:
                     msg = dec.decode(frame)
                     if msg is not None and hasattr(msg, "seq"):
