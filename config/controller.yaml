@@ -4,9 +4,11 @@
 
 model: cpm.yaml          # the nominal model the controller believes (relative to this file)
 
-# Paths: circles (16)-(19). frame = the circle's axes in the output frame {Y1, Y2, Y3}; it must be
-# orthonormal and right-handed (Y_c3 = Y_c1 x Y_c2). NOTE the paper's Fig. 3 caption prints
-# Y_c3 = [0 1 0], which is left-handed; the right-handed normal is [0 -1 0] (MODEL_NOTES item 3).
+# Paths: circles (16)-(19) (`kind: circle`) or ellipses (`kind: ellipse`, `semi_axes: [a, b]` in
+# place of `radius`; the kinds: cpmctl/paths/registry.py). frame = the path's axes in the output
+# frame {Y1, Y2, Y3}; it must be orthonormal and right-handed (Y_c3 = Y_c1 x Y_c2). NOTE the
+# paper's Fig. 3 caption prints Y_c3 = [0 1 0], which is left-handed; the right-handed normal is
+# [0 -1 0] (MODEL_NOTES item 3).
 paths:
   paper-fig3:            # vertical circle: robust vs state feedback
     kind: circle
@@ -25,6 +27,15 @@ paths:
       Y_c1: [1.0, 0.0, 0.0]
       Y_c2: [0.0, 1.0, 0.0]
       Y_c3: [0.0, 0.0, 1.0]
+    psi: 0.0
+  ellipse-fig3:          # the Fig. 3 plane, an ellipse (cpmctl/paths/ellipse.py): a = 130 mm along
+    kind: ellipse        # Y_c1, b = 100 mm along Y_c2; pi is the arc length, so speeds stay m/s
+    centre: [0.5, 0.0, 0.0]
+    semi_axes: [0.13, 0.1]
+    frame:
+      Y_c1: [1.0, 0.0, 0.0]
+      Y_c2: [0.0, 0.0, 1.0]
+      Y_c3: [0.0, -1.0, 0.0]
     psi: 0.0
 
 controllers:

@@ -30,6 +30,7 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any, Literal
 
+from cpmctl.control.laws import CLI_CHOICES, DEFAULT
 from cpmctl.errors import CommandError, CpmError, TransportError
 from cpmctl.ipc import JsonLineClient
 
@@ -37,11 +38,11 @@ DEFAULT_SOCKET = "/run/cpmctl/control.sock"
 SOCKET_ENV = "CPMCTL_SOCKET"
 JOG_LEASE_S = 0.2  # the daemon ends a jog whose lease is not renewed within this
 RENEW_EVERY_S = 0.05  # jog(duration=...) renews its lease this often
-CONTROLLERS = ("robust", "state-feedback", "pid")
+CONTROLLERS = CLI_CHOICES  # the control laws' names (cpmctl.control.laws)
 AXES = ("x", "y", "z")
 
 Reply = dict[str, Any]
-Controller = Literal["robust", "state-feedback", "pid"]
+Controller = str  # one of CONTROLLERS
 Axis = Literal["x", "y", "z"]
 
 
@@ -118,7 +119,8 @@ class Client:
         """The daemon's status (mode, faults, transversal error, loop timing...), without ``ok``."""
         return {k: v for k, v in self.request({"cmd": "status"}).items() if k != "ok"}
 
-    def start(self, path: str | None = None, controller: Controller = "robust", speed: float | None = None) -> Reply:
+    def start(self, path: str | None = None, controller: Controller = DEFAULT.cli_name,
+              speed: float | None = None) -> Reply:
         """Start following ``path`` (a name in controller.yaml; None: the first) with ``controller``
         at ``speed`` m/s along the path (None: the config's)."""
         if controller not in CONTROLLERS:

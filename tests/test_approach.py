@@ -11,7 +11,7 @@ from test_runtime_controller import FirmwareDouble, reading_of, run
 
 from cpmctl.config.control import load_control
 from cpmctl.config.runtime import ApproachConfig, RuntimeSections, SafetyConfig
-from cpmctl.control.approach import PL_T, nearest_circle_point, plan_move, reference_k, target_pose
+from cpmctl.control.approach import PL_T, plan_move, reference_k, target_pose
 from cpmctl.model.kinematics import wrist_output_k
 from cpmctl.runtime.controller import Controller
 from cpmctl.runtime.modes import Mode
@@ -35,10 +35,10 @@ def test_the_target_is_the_nearest_circle_point_by_brute_force(control):
         circle = c + p.radius * (np.cos(th)[:, None] * Y[0] + np.sin(th)[:, None] * Y[1])
         for _ in range(20):
             y = c + rng.uniform(-0.4, 0.4, 3)
-            star = nearest_circle_point(y, p.centre, p.frame, p.radius, 1e-3)
+            star = p.nearest_point(y, 1e-3)
             assert abs(np.linalg.norm(star - c) - p.radius) < 1e-12 and abs(Y[2] @ (star - c)) < 1e-12
             assert np.linalg.norm(y - star) <= np.linalg.norm(circle - y, axis=1).min() + 1e-9
-        on_axis = nearest_circle_point(c + 0.05 * Y[2], p.centre, p.frame, p.radius, 1e-3)
+        on_axis = p.nearest_point(c + 0.05 * Y[2], 1e-3)
         assert np.allclose(on_axis, c + p.radius * Y[0])  # sigma(0) where every point is as near
 
 
@@ -63,7 +63,7 @@ def test_the_move_ends_on_the_path_within_every_bound(control, q_from, path):
     p = control.path(path)
     y0 = np.zeros(4)
     wrist_output_k(q_from, P, y0)
-    q_star = target_pose(nearest_circle_point(y0[:3], p.centre, p.frame, p.radius, 1e-3), p.psi, P, -1.0)
+    q_star = target_pose(p.nearest_point(y0[:3], 1e-3), p.psi, P, -1.0)
     plan = plan_move(q_from, q_star, P, cfg.max_joint_velocity, cfg.max_joint_acceleration, cfg.max_wrist_speed)
     t, q, qd = _sampled(plan)
     assert np.allclose(q[0], q_from) and np.allclose(q[-1], q_star, atol=1e-12) and not qd[-1].any()
@@ -271,7 +271,7 @@ def test_a_far_pid_start_approaches_its_trajectory_start_first(control):
     ctl2.request({"cmd": "start", "path": "paper-fig4", "controller": "pid"})
     y0 = np.zeros(4)
     wrist_output_k(REST, control.model.P, y0)
-    assert np.allclose(ctl2.approach.y_target, nearest_circle_point(y0[:3], p.centre, p.frame, p.radius, 1e-3))
+    assert np.allclose(ctl2.approach.y_target, p.nearest_point(y0[:3], 1e-3))
 
 
 def test_a_pid_trajectory_starts_where_and_when_the_approach_hands_over(repo, control):

@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cpmctl.experiments.metrics import Circle, run_metrics
+from cpmctl.experiments.metrics import run_metrics
+from cpmctl.paths import CirclePath
 
-VERTICAL = Circle(np.array([0.5, 0, 0]), np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], float).T, 0.1, 0.0)
+VERTICAL = CirclePath("vertical", (0.5, 0.0, 0.0), 0.1, ((1, 0, 0), (0, 0, 1), (0, -1, 0)), 0.0)
 
 
-def circle_points(c: Circle, radius, th, offset_normal=0.0):
+def circle_points(c: CirclePath, radius, th, offset_normal=0.0):
     local = np.stack([radius * np.cos(th), radius * np.sin(th), np.full_like(th, offset_normal)], axis=1)
-    return c.centre + local @ c.frame.T
+    return np.asarray(c.centre) + local @ np.asarray(c.frame, float)
 
 
 def test_on_circle_at_speed_scores_zero():

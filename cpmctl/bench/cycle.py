@@ -45,14 +45,15 @@ def run_cycle(
     warmup: int = 1000,
     controller_config: str | os.PathLike | None = None,
     emulator_config: str | os.PathLike | None = None,
-    controller: str = "robust",
+    controller: str | None = None,
 ) -> dict:
-    """Median and p99 of one ``Controller.cycle`` [us] over ``cycles`` cycles after ``warmup``."""
+    """Median and p99 of one ``Controller.cycle`` [us] over ``cycles`` cycles after ``warmup``;
+    ``controller`` a law's name (default: the default law of cpmctl.control.laws, the robust one)."""
     try:
         from cpmctl.config.control import load_control
-        from cpmctl.config.controller import load_controller
         from cpmctl.config.emulator import load_emulator
         from cpmctl.config.runtime import runtime_sections
+        from cpmctl.control.laws import DEFAULT
         from cpmctl.emulator.inprocess import InProcessEmulator
         from cpmctl.runtime.controller import Controller
         from cpmctl.runtime.recorder import FlightRecorder
@@ -60,13 +61,15 @@ def run_cycle(
         raise BenchUnavailable(f"cycle: {err}") from None
     ctl_path = str(controller_config or DEFAULT_CONTROLLER)
     emu_path = str(emulator_config or DEFAULT_EMULATOR)
-    rt = runtime_sections(load_controller(ctl_path))
+    control = load_control(ctl_path)  # controller.yaml parsed once
+    rt = runtime_sections(control.file)
+    controller = controller or DEFAULT.cli_name
     period = rt.loop.period
     emu = InProcessEmulator(load_emulator(emu_path))
     try:
         link = emu.host_link  # a PumpedLink: its recv services the emulator when nothing is queued
         rec = FlightRecorder(rt.recorder.seconds, rt.loop.rate_hz)  # in memory: the daemon pushes every cycle
-        ctl = Controller(load_control(ctl_path), rt, link, recorder=rec)
+        ctl = Controller(control, rt, link, recorder=rec)
         ctl.handshake()
         reply = ctl.request({"cmd": "start", "path": PATH_NAME, "controller": controller})
         if not reply.get("ok"):

@@ -7,6 +7,8 @@
 * ``law_numpy_us_median``: one step of the NumPy reference of the same law [us];
 * ``law_speedup``: their ratio;
 * ``pid_us_median``: one call of the PID baseline kernel [us];
+* ``law_ellipse_us_median``: the robust kernel on the ellipse path ``ellipse-fig3`` [us] (when the
+  config has it);
 * ``jit_compile_cold_s``: import + first call in a fresh process with an empty NUMBA_CACHE_DIR
   (everything compiled) [s];
 * ``jit_load_warm_s``: the same in a second process loading from that cache [s].
@@ -28,6 +30,7 @@ from cpmctl.config.shipped import shipped_path
 
 DEFAULT_CONFIG = Path(shipped_path("controller.yaml"))
 PATH_NAME = "paper-fig3"
+ELLIPSE_PATH = "ellipse-fig3"
 
 # Run in a subprocess: time the import and first call of the kernel (compiling or loading it).
 _FIRST_CALL = """
@@ -35,12 +38,12 @@ import json, time
 t0 = time.perf_counter()
 import numpy as np
 from cpmctl.config.control import load_control
-from cpmctl.control.runner import PathFollower, PidTracker
+from cpmctl.control.laws import LAWS
 cfg = load_control({config!r})
 path = cfg.path({path!r})
 q = np.array([0.0, 0.5, -1.5, 1.0])
-PathFollower(cfg.model.P, path, cfg.tfl_gains("robust")).step(q, np.zeros(4), 1e-3)
-PidTracker(cfg.model.P, path, cfg.pid_gains()).step(q, np.zeros(4), 1e-3)
+for law in LAWS.values():
+    law.build(cfg, path).step(q, np.zeros(4), 1e-3)
 print(json.dumps({{"seconds": time.perf_counter() - t0}}))
 """
 
@@ -67,8 +70,8 @@ def _first_call_seconds(config: str, cache_dir: str) -> float:
 def run(repeats: int = 20000, config: str | os.PathLike[str] | None = None, jit: bool = True) -> dict:
     """Measure the law; ``repeats`` kernel calls (the NumPy reference gets repeats / 50)."""
     from cpmctl.config.control import load_control
+    from cpmctl.control.laws import DEFAULT, LAWS
     from cpmctl.control.reference import ReferenceFollower
-    from cpmctl.control.runner import PathFollower, PidTracker
     from cpmctl.model.kinematics import inverse_kinematics_k
 
     config = str(DEFAULT_CONFIG if config is None else config)
@@ -83,9 +86,10 @@ def run(repeats: int = 20000, config: str | os.PathLike[str] | None = None, jit:
     qd = np.array([0.0, 0.12, -0.2, 0.08])
     dt = 1e-3
 
-    fast = PathFollower(P, path, cfg.tfl_gains("robust"))
-    ref = ReferenceFollower(P, path, cfg.tfl_gains("robust"))
-    pid = PidTracker(P, path, cfg.pid_gains())
+    (tracker,) = (law for law in LAWS.values() if not law.follows_path)
+    fast = DEFAULT.build(cfg, path)  # the robust law (27)
+    ref = ReferenceFollower(P, path, DEFAULT.pack(cfg, None))
+    pid = tracker.build(cfg, path)
     law_us = _median_call_us(lambda: fast.step(q, qd, dt), repeats, 200)
     numpy_us = _median_call_us(lambda: ref.step(q, qd, dt), max(20, repeats // 50), 10)
     pid_us = _median_call_us(lambda: pid.step(q, qd, dt), repeats, 200)
@@ -96,6 +100,14 @@ def run(repeats: int = 20000, config: str | os.PathLike[str] | None = None, jit:
         "pid_us_median": round(pid_us, 3),
         "law_path": PATH_NAME,
     }
+    if ELLIPSE_PATH in cfg.paths:  # the same state relative to the ellipse
+        ellipse = cfg.path(ELLIPSE_PATH)
+        ye = ellipse.point(0.03)
+        ye[:3] += 0.002
+        qe = np.zeros(4)
+        inverse_kinematics_k(ye, P, float(cfg.elbow_sign), qe)
+        on_ellipse = DEFAULT.build(cfg, ellipse)
+        result["law_ellipse_us_median"] = round(_median_call_us(lambda: on_ellipse.step(qe, qd, dt), repeats, 200), 3)
     if jit:
         with tempfile.TemporaryDirectory(prefix="cpmctl-numba-") as cache:
             result["jit_compile_cold_s"] = round(_first_call_seconds(config, cache), 3)

@@ -14,9 +14,11 @@ import math
 import sys
 
 from cpmctl.client import Client, CommandInvalid, CommandRefused, default_socket, dumps
+from cpmctl.control import laws
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
-CONTROLLER_CHOICES = ("robust", "state-feedback", "pid")  # start --controller (and cpmctl demo); default first
+CONTROLLER_CHOICES = laws.CLI_CHOICES  # start --controller (and cpmctl demo); default first
+CONTROLLER_HELP = "; ".join(f"{law.cli_name}: {law.help}" for law in laws.LAWS.values())
 
 
 def socket_path(args: argparse.Namespace) -> str:
@@ -36,9 +38,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_status)
 
     p = sub.add_parser("start", help="start path following (or the PID baseline) on a named path")
-    p.add_argument("--path", metavar="NAME", help="a path named in controller.yaml (default: the first)")
+    p.add_argument("--path", metavar="NAME",
+                   help="a path named in controller.yaml, e.g. paper-fig3, paper-fig4, ellipse-fig3 "
+                   "(default: the first)")
     p.add_argument("--controller", choices=CONTROLLER_CHOICES, default=CONTROLLER_CHOICES[0],
-                   help="robust TFL (27), plain state feedback, or PID trajectory tracking")
+                   help=CONTROLLER_HELP)
     p.add_argument("--speed", type=_finite, metavar="MM_S", help="speed along the path in mm/s (default from config)")
     _json_flag(p)
     p.set_defaults(run=run_start)

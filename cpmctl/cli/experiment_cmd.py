@@ -2,7 +2,7 @@
 
     cpmctl experiment robust-vs-state-feedback|path-vs-trajectory|robustness-sweep|approach
           [--emulator-config FILE] [--config FILE] [--duration S] [--json] [--plot DIR]
-          [--transport virtual|serial|slcan] [--samples N] [--seed N]
+          [--transport virtual|serial|slcan] [--samples N] [--seed N] [--path NAME]
 
 --json prints one JSON object on stdout and nothing else; progress goes to stderr.
 """
@@ -35,6 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="controller config (default: ./config/controller.yaml, else the shipped one)",
     )
     p.add_argument("--duration", type=float, metavar="S", help="seconds per run (default: the experiment's)")
+    p.add_argument("--path", metavar="NAME", help="run on this path of the controller config instead of the "
+                   "experiment's (any kind, e.g. ellipse-fig3; not for approach)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout, nothing else")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument("--mcap", metavar="FILE", help="write the runs' cycle records with the Foxglove channels "
@@ -74,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError("--mcap needs the optional package foxglove-sdk: pip install 'cpmctl[mcap]'")
         if os.path.isdir(args.mcap):
             raise CommandError(f"--mcap {args.mcap}: is a directory, give a file name")
+    if args.path is not None and args.name == "approach":
+        raise CommandError("--path: the approach experiment runs on every paper path; leave --path out")
     if args.name == "approach":
         from cpmctl.experiments.approach import print_table, run_approach_experiment
 
@@ -89,11 +93,12 @@ def run(args: argparse.Namespace) -> int:
             args.seed,
             args.plot,
             progress,
+            path=args.path,
         )
     else:
         out = run_paper_experiment(
             args.name, args.config, args.emulator_config, args.duration, args.transport, args.plot, progress,
-            mcap_path=args.mcap,
+            mcap_path=args.mcap, path=args.path,
         )
     return _emit(out, args.json, _table)
 

@@ -1,7 +1,7 @@
 """Schema of ``config/controller.yaml``, the controller's whole config file, and its loader.
 
 Sections: ``model`` (the robot model file, relative to this one), ``paths`` and
-``controllers`` (:mod:`cpmctl.config.control`); the daemon's ``loop``, ``estimator``, ``safety``,
+``controllers`` (:mod:`cpmctl.config.control_sections`); the daemon's ``loop``, ``estimator``, ``safety``,
 ``hold``, ``jog``, ``stop``, ``approach``, ``transport``, ``socket``, ``state_dir``, ``telemetry`` and
 ``recorder`` (:mod:`cpmctl.config.runtime`, all with defaults).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cpmctl.config import load_robot
-from cpmctl.config.control import ControllersSection, PathSection
+from cpmctl.config.control_sections import ControllersSection, PathSection
 from cpmctl.config.physics import check_against_robot, check_law_bounds
 from cpmctl.config.runtime import RuntimeSections  # the daemon's sections (runtime engineer)
 from cpmctl.config.schema import build, param

@@ -110,10 +110,10 @@ def check_law_bounds(cfg, err: Err) -> None:
             f"must be above controllers.singularity.margin_floor ({law:g}), where the law itself zeroes u, so the "
             f"supervisor stops the arm first, and below 1 (rcond_1 <= 1); got {floor:g}")
     s = cfg.safety
-    radius = min(p.radius for p in cfg.paths.values())
+    radius = min(sec.to_path(name).axis_clearance for name, sec in cfg.paths.items())
     bound = s.deviation_limit + s.deviation_per_speed * s.max_path_speed
     if not bound < radius:
         err("safety.deviation_limit",
             f"deviation_limit + deviation_per_speed x max_path_speed = {bound:g} m must be below the smallest "
-            f"path radius ({radius:g} m): a wrist on the circle's axis would pass as on the path; "
-            f"got deviation_limit {s.deviation_limit:g}")
+            f"path radius ({radius:g} m): a wrist on a path's axis would pass as on the path (an ellipse's "
+            f"radius here is its smaller semi-axis); got deviation_limit {s.deviation_limit:g}")

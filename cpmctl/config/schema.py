@@ -8,7 +8,8 @@ rules across fields; it calls ``err(key, rule)`` to fail. Nothing is returned un
 has passed, so a half-loaded config can never be used.
 
 Supported field types: float, int, bool, str, tuple[float, ...] (fixed length from metadata
-``shape``), nested dataclasses, and ``dict[str, Dataclass]`` (named entries, e.g. paths).
+``shape``), nested dataclasses, ``dict[str, Dataclass]`` (named entries, e.g. paths), and a
+:func:`tagged` union: a mapping whose tag key (e.g. ``kind``) picks the dataclass it is built as.
 """
 
 from __future__ import annotations
@@ -94,6 +95,17 @@ def _fmt(v: Any) -> str:
     return repr(v)
 
 
+class _Tagged:
+    def __init__(self, key: str, variants: Mapping[str, type], default: str):
+        self.key, self.variants, self.default = key, variants, default
+
+
+def tagged(key: str, variants: Mapping[str, type], default: str) -> Any:
+    """A type for a field (or ``dict[str, ...]`` entry) built as ``variants[value[key]]``; a mapping
+    without ``key`` is the ``default`` variant. Each variant declares ``key`` itself (with choices)."""
+    return _Tagged(key, variants, default)
+
+
 # --- the walker --------------------------------------------------------------------------------
 class _Ctx:
     def __init__(self, file: str):
@@ -152,6 +164,13 @@ def _array(ctx: _Ctx, path: str, shape: tuple[int, ...], v: Any) -> tuple:
 
 def _value(ctx: _Ctx, path: str, tp: Any, md: Mapping[str, Any], v: Any) -> Any:
     origin = typing.get_origin(tp)
+    if isinstance(tp, _Tagged):
+        if not isinstance(v, dict):
+            ctx.fail(path, f"must be a mapping, got {_type_name(v)}")
+        tag = v.get(tp.key, tp.default)
+        if not isinstance(tag, str) or tag not in tp.variants:
+            ctx.fail(_join(path, tp.key), f"must be one of {', '.join(tp.variants)}; got {tag!r}")
+        return _build(ctx, path, tp.variants[tag], v)
     if dataclasses.is_dataclass(tp):
         return _build(ctx, path, tp, v)
     if origin is dict:

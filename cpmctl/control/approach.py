@@ -8,8 +8,9 @@ cylinder and plane surfaces of (18) rather than move straight. In joint space th
 straight line between two poses inside the (box-shaped) joint limits, so every pose on it is
 inside them too, and its speed is known in closed form.
 
-    target   y* = the circle point nearest the wrist (radial projection onto the plane of the
-                  circle; on its axis, where that is undefined, sigma(0) = o_c + r Y_c1), pitch psi
+    target   y* = the path point nearest the wrist (the path spec's nearest_point: for a circle the
+                  radial projection onto its plane; on its axis, where that is undefined,
+                  sigma(0) = o_c + r Y_c1), pitch psi
              q* = IK(y*) on the model's elbow branch (closed form, cpmctl.model.kinematics)
     line     q(s) = q0 + s dq,  dq = q* - q0,  s in [0, 1]
     profile  s(tau): a trapezoid in s' with raised-cosine blends of length Ta (continuous
@@ -50,22 +51,6 @@ MIN_BLEND_S = 0.05  # s: the shortest blend (keeps the jerk of tiny moves finite
 
 class ApproachError(CpmError):
     """The approach cannot be planned (target out of reach or outside the joint limits)."""
-
-
-def nearest_circle_point(y: np.ndarray, centre, frame, radius: float, axis_tolerance: float) -> np.ndarray:
-    """The point of the circle (16)-(17) nearest the wrist point y (3,) [m].
-
-    frame rows are Y_c1, Y_c2, Y_c3. Within ``axis_tolerance`` of the axis every circle point is
-    (nearly) as near; sigma(0) = o_c + r Y_c1 is taken there."""
-    Y = np.asarray(frame, dtype=float)
-    c = np.asarray(centre, dtype=float)
-    local = Y @ (np.asarray(y, dtype=float)[:3] - c)  # y_c = T^-1(y)
-    rho = math.hypot(local[0], local[1])
-    if rho < axis_tolerance:
-        u = np.array([1.0, 0.0])
-    else:
-        u = local[:2] / rho
-    return c + radius * (u[0] * Y[0] + u[1] * Y[1])
 
 
 def target_pose(y_star: np.ndarray, psi: float, P: np.ndarray, elbow_sign: float) -> np.ndarray:

@@ -21,11 +21,11 @@ import dataclasses
 import numpy as np
 
 from cpmctl.config.control import ControlConfig, load_control
-from cpmctl.config.controller import load_controller
 from cpmctl.config.emulator import EmulatorConfig, load_emulator
 from cpmctl.config.runtime import RuntimeSections, runtime_sections
+from cpmctl.control.laws import DEFAULT
 from cpmctl.errors import CommandError, CpmError
-from cpmctl.experiments.runner import LOCKSTEP_WATCHDOG_S, _TruthInProcess, _TruthRemote, circle_of, stderr_progress
+from cpmctl.experiments.runner import LOCKSTEP_WATCHDOG_S, _TruthInProcess, _TruthRemote, stderr_progress
 from cpmctl.model.kinematics import output_jacobian_k, wrist_output_k
 from cpmctl.runtime.controller import Controller
 from cpmctl.runtime.modes import Mode
@@ -69,7 +69,7 @@ def approach_metrics(t, dist, qd, wrist_speed, handover_index: int | None) -> di
 def _drive(control: ControlConfig, ctl: Controller, truth, path: str, duration_s: float, progress) -> dict:
     period = ctl.period
     ctl.handshake()
-    reply = ctl.request({"cmd": "start", "path": path, "controller": "robust", "speed": SPEED_M_S})
+    reply = ctl.request({"cmd": "start", "path": path, "controller": DEFAULT.cli_name, "speed": SPEED_M_S})
     if not reply.get("ok"):
         raise CpmError(f"approach/{path}: start refused: {reply.get('error')}")
     governed = ctl.approach is not None
@@ -80,7 +80,7 @@ def _drive(control: ControlConfig, ctl: Controller, truth, path: str, duration_s
     dist = np.empty(n)
     ws = np.empty(n)
     approaching = np.zeros(n, dtype=bool)
-    circle = circle_of(control, path)
+    spec = control.path(path)
     P = control.model.P
     y = np.zeros(4)
     J = np.zeros((4, 4))
@@ -94,7 +94,7 @@ def _drive(control: ControlConfig, ctl: Controller, truth, path: str, duration_s
         qd[k] = v
         wrist_output_k(q, P, y)
         output_jacobian_k(q, P, J)
-        dist[k] = circle.transversal_distance(y[None, :3])[0]
+        dist[k] = spec.transversal_distance(y[None, :3])[0]
         ws[k] = float(np.linalg.norm((J @ v)[:3]))
         approaching[k] = ctl.approach is not None
         if progress is not None and k % step == 0:
@@ -143,8 +143,8 @@ def run_one(control: ControlConfig, rt: RuntimeSections, emu_cfg: EmulatorConfig
 
 
 def run_approach_experiment(controller_cfg, emulator_cfg, duration=None, transport="virtual", progress=True) -> dict:
-    control = load_control(controller_cfg)
-    rt = runtime_sections(load_controller(controller_cfg))
+    control = load_control(controller_cfg)  # controller.yaml parsed once
+    rt = runtime_sections(control.file)
     emu = load_emulator(emulator_cfg)
     duration = DURATION_S if duration is None else duration
     if duration <= SETTLE_S:

@@ -1,48 +1,18 @@
 """Metrics of one experiment run, computed from the TRUE plant's trajectory (pure NumPy, no I/O).
 
 All inputs are SI; the metric names carry their display unit (mm, deg, V) as the JSON contract
-of issue 7 asks. The circle is (o_c, Y = [Y_c1 Y_c2 Y_c3], r, psi) as in (16)-(17).
+of issue 7 asks. The path is a path spec (:mod:`cpmctl.paths.registry`: circle (16)-(17),
+ellipse), whose own geometry gives the distance, the depth inside its cylinder and the speed
+along it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 
-@dataclass(frozen=True)
-class Circle:
-    centre: np.ndarray  # o_c (3,) [m]
-    frame: np.ndarray  # [Y_c1 Y_c2 Y_c3] as columns (3, 3)
-    radius: float  # r [m]
-    psi: float  # end-effector pitch [rad]
-
-    def to_circle_frame(self, y: np.ndarray) -> np.ndarray:
-        """y_c = T^-1(y) = Y^T (y - o_c), row-wise for y of shape (n, 3); inverse of (16)."""
-        return (np.asarray(y) - self.centre) @ self.frame
-
-    def transversal_distance(self, y: np.ndarray) -> np.ndarray:
-        """Euclidean distance [m] from each wrist position to the nearest point of the circle."""
-        yc = self.to_circle_frame(y)
-        rho = np.hypot(yc[:, 0], yc[:, 1])
-        return np.hypot(rho - self.radius, yc[:, 2])
-
-    def inside_depth(self, y: np.ndarray) -> np.ndarray:
-        """How far [m] inside the cylinder of radius r (toward its axis) each point is; 0 outside."""
-        yc = self.to_circle_frame(y)
-        return np.maximum(0.0, self.radius - np.hypot(yc[:, 0], yc[:, 1]))
-
-    def tangential_speed(self, y: np.ndarray, yd: np.ndarray) -> np.ndarray:
-        """Speed [m/s] along the circle's direction of travel (counter-clockwise about Y_c3)."""
-        yc = self.to_circle_frame(y)
-        vc = np.asarray(yd) @ self.frame
-        rho = np.maximum(np.hypot(yc[:, 0], yc[:, 1]), 1e-12)
-        return (yc[:, 0] * vc[:, 1] - yc[:, 1] * vc[:, 0]) / rho
-
-
 def run_metrics(
-    circle: Circle,
+    path,
     t: np.ndarray,
     y: np.ndarray,
     yd: np.ndarray,
@@ -63,17 +33,17 @@ def run_metrics(
     after = t >= t[0] + settle_s
     if not np.any(after):
         raise ValueError(f"the run ({t[-1] - t[0]:.3g} s) is shorter than the settle time {settle_s:g} s")
-    dist = circle.transversal_distance(y)
-    speed = circle.tangential_speed(y, yd)
+    dist = path.transversal_distance(y)
+    speed = path.tangential_speed(y, yd)
     u = np.asarray(u, dtype=float)
     duration = t[-1] - t[0]
     return {
         "settle_s": float(settle_s),
         "transversal_max_mm": float(1e3 * dist[after].max()),
         "transversal_rms_mm": float(1e3 * np.sqrt(np.mean(dist[after] ** 2))),
-        "psi_max_deg": float(np.degrees(np.abs(np.asarray(pitch)[after] - circle.psi).max())),
+        "psi_max_deg": float(np.degrees(np.abs(np.asarray(pitch)[after] - path.psi).max())),
         "speed_rms_error_mm_s": float(1e3 * np.sqrt(np.mean((speed[after] - speed_ref) ** 2))),
-        "inside_cylinder_max_mm": float(1e3 * circle.inside_depth(y).max()),
+        "inside_cylinder_max_mm": float(1e3 * path.inside_depth(y).max()),
         "voltage_tv_V_per_s": float(np.abs(np.diff(u, axis=0)).sum() / duration),
         "voltage_rms_V": float(np.sqrt(np.mean(u**2))),
         "voltage_max_V": float(np.abs(u).max()),

@@ -7,7 +7,6 @@ import os
 import numpy as np
 
 from cpmctl.errors import CpmError
-from cpmctl.experiments.metrics import Circle
 from cpmctl.experiments.trace import RunTrace
 
 XI_LABELS = ("cylinder $\\xi_1^1$ [mm]", "plane $\\xi_2^1$ [mm]", "pitch $\\xi_3^1$ [deg]")
@@ -24,24 +23,23 @@ def _pyplot():
     return plt
 
 
-def plot_runs(name: str, circle: Circle, runs: dict[str, RunTrace], out_dir: str) -> list[str]:
+def plot_runs(name: str, path, runs: dict[str, RunTrace], out_dir: str) -> list[str]:
     """Write <out_dir>/<name>-{path,xi,voltage}.png; returns the file paths."""
     plt = _pyplot()
     os.makedirs(out_dir, exist_ok=True)
     files = []
-    th = np.linspace(0, 2 * np.pi, 400)
-    ref = circle.centre + np.stack([np.cos(th), np.sin(th), 0 * th], 1) * circle.radius @ circle.frame.T
+    ref = np.vstack([path.outline(400), path.outline(400)[:1]])  # closed
 
-    # Output space: 3D view and the view in the circle's own plane (y_c1, y_c2).
+    # Output space: 3D view and the view in the path's own plane (y_c1, y_c2).
     fig = plt.figure(figsize=(11, 5))
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
     ax3.plot(*(1e3 * ref.T), "k--", lw=1, label="desired path")
-    ref_c = circle.to_circle_frame(ref)
+    ref_c = path.to_frame(ref)
     ax2.plot(1e3 * ref_c[:, 0], 1e3 * ref_c[:, 1], "k--", lw=1, label="desired path")
     for label, tr in runs.items():
         ax3.plot(*(1e3 * tr.y.T), lw=1.2, label=label)
-        yc = circle.to_circle_frame(tr.y)
+        yc = path.to_frame(tr.y)
         ax2.plot(1e3 * yc[:, 0], 1e3 * yc[:, 1], lw=1.2, label=label)
         ax2.plot(1e3 * yc[0, 0], 1e3 * yc[0, 1], "o", ms=4, color=ax2.lines[-1].get_color())
     ax3.set_xlabel("$y_1$ [mm]")
@@ -51,7 +49,7 @@ def plot_runs(name: str, circle: Circle, runs: dict[str, RunTrace], out_dir: str
     ax2.set_aspect("equal")
     ax2.set_xlabel("$y_{c1}$ [mm]")
     ax2.set_ylabel("$y_{c2}$ [mm]")
-    ax2.set_title("in the circle's plane (start: dot)")
+    ax2.set_title("in the path's plane (start: dot)")
     ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize=8)
     fig.suptitle(f"{name}: wrist path in the output space")

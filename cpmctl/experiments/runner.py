@@ -9,7 +9,6 @@ cycle exactly as the daemon does; this module only sets the start pose, issues t
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 from collections.abc import Callable
 
@@ -19,7 +18,7 @@ from cpmctl.config.control import ControlConfig
 from cpmctl.config.emulator import EmulatorConfig
 from cpmctl.config.runtime import RuntimeSections
 from cpmctl.errors import CpmError
-from cpmctl.experiments.metrics import Circle, run_metrics
+from cpmctl.experiments.metrics import run_metrics
 from cpmctl.experiments.scenarios import Experiment, RunSpec
 from cpmctl.experiments.trace import RunTrace
 from cpmctl.model.kinematics import inverse_kinematics_k, output_jacobian_k
@@ -30,22 +29,9 @@ Progress = Callable[[float], None]
 LOCKSTEP_WATCHDOG_S = 1.0  # firmware watchdog for cross-process lock-step runs [s]
 
 
-def circle_of(control: ControlConfig, path_name: str) -> Circle:
-    p = control.path(path_name)
-    return Circle(np.asarray(p.centre, float), np.asarray(p.frame, float).T, float(p.radius), float(p.psi))
-
-
 def start_pose(control: ControlConfig, exp: Experiment) -> np.ndarray:
-    """Joint angles of the experiment's start: a wrist point off the circle, at the path's pitch."""
-    c = circle_of(control, exp.path)
-    local = np.array(
-        [
-            (c.radius + exp.start_radial_m) * math.cos(exp.start_theta_rad),
-            (c.radius + exp.start_radial_m) * math.sin(exp.start_theta_rad),
-            exp.start_normal_m,
-        ]
-    )
-    y = np.r_[c.centre + c.frame @ local, c.psi]
+    """Joint angles of the experiment's start: a wrist point off the path, at the path's pitch."""
+    y = control.path(exp.path).offset_point(exp.start_theta_rad, exp.start_radial_m, exp.start_normal_m)
     q = np.zeros(4)
     status = inverse_kinematics_k(y, control.model.P, float(control.elbow_sign), q)
     if status != 0:
@@ -174,7 +160,7 @@ def _drive(control, ctl: Controller, truth, exp: Experiment, spec: RunSpec, dura
         yd[k] = (J @ qd_true[k])[:3]
     trace = RunTrace(t=t, y=y[:, :3], yd=yd, pitch=y[:, 3], u=u, xi=xi, mode=mode)
     metrics = run_metrics(
-        circle_of(control, exp.path), t, y[:, :3], yd, y[:, 3], u, exp.speed_m_s, min(exp.settle_s, 3.0)
+        control.path(exp.path), t, y[:, :3], yd, y[:, 3], u, exp.speed_m_s, min(exp.settle_s, 3.0)
     )
     status = ctl.status()
     metrics["faults"] = len(status.get("faults", []))

@@ -1,19 +1,26 @@
 """The experiments of the paper (Sec. V) and the robustness sweep, as data.
 
-Start poses are given in the circle's own frame: (radial offset beyond r, angle theta, offset
-along the plane normal Y_c3), so a reader can see how far off the path each run starts.
+Start poses are given in the path's own frame: (radial offset beyond the curve, angle theta,
+offset along the plane normal Y_c3; :meth:`offset_point` of the path spec), so a reader can see how
+far off the path each run starts, and `cpmctl experiment NAME --path OTHER` moves them with it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cpmctl.control.laws import BY_CLI_NAME
+
 
 @dataclass(frozen=True)
 class RunSpec:
     name: str  # the RUN key of the JSON contract
-    controller: str  # robust | state-feedback | pid (the daemon's start command)
-    trajectory_start: float | None = None  # PID only: reference arc position at t = 0 [m]
+    controller: str  # a law's name of cpmctl.control.laws (the daemon's start command)
+    trajectory_start: float | None = None  # trajectory tracking only: reference arc position at t = 0 [m]
+
+    def __post_init__(self) -> None:
+        if self.controller not in BY_CLI_NAME:
+            raise ValueError(f"run {self.name!r}: {self.controller!r} is not a law of cpmctl.control.laws")
 
 
 @dataclass(frozen=True)
@@ -23,8 +30,8 @@ class Experiment:
     runs: tuple[RunSpec, ...]
     duration_s: float  # default run length [s]
     settle_s: float  # converged metrics use t >= settle_s (<= 3 s)
-    start_radial_m: float  # start beyond the circle, radially [m]
-    start_theta_rad: float  # start angle in the circle frame [rad]
+    start_radial_m: float  # start beyond the curve, radially [m]
+    start_theta_rad: float  # start angle in the path's frame [rad]
     start_normal_m: float  # start off the plane, along Y_c3 [m]
     speed_m_s: float = 0.1  # eta_2^2ref
     # A wider path-deviation bound than controller.yaml's, for BOTH runs, where a run is meant to

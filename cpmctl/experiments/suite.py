@@ -5,14 +5,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from cpmctl.config.control import load_control
-from cpmctl.config.controller import load_controller
 from cpmctl.config.emulator import EmulatorConfig, load_emulator
 from cpmctl.config.runtime import runtime_sections
 from cpmctl.errors import CpmError
-from cpmctl.experiments.runner import circle_of, run_once, stderr_progress
+from cpmctl.experiments.runner import run_once, stderr_progress
 from cpmctl.experiments.scenarios import EXPERIMENTS, NAMES, SWEEP_BASE, SWEEP_FRICTION, SWEEP_RANGE  # noqa: F401
 from cpmctl.experiments.sweep import random_plant, summarise
 
@@ -27,13 +28,23 @@ SWEEP_METRICS = (
 )
 
 
+def with_path(exp, control, path: str | None):
+    """The experiment on another path of controller.yaml (any kind); its start pose is given in the
+    path's own frame, so it moves with the path. CpmError naming the known paths otherwise."""
+    if path is None:
+        return exp
+    if path not in control.paths:
+        raise CpmError(f"--path {path!r}: not a path of {control.source} (known: {', '.join(control.paths)})")
+    return dataclasses.replace(exp, path=path)
+
+
 def run_paper_experiment(
     name, controller_cfg, emulator_cfg, duration=None, transport="virtual", plot_dir=None, progress=True,
-    mcap_path=None,
+    mcap_path=None, path=None,
 ) -> dict:
-    exp = EXPERIMENTS[name]
-    control = load_control(controller_cfg)
-    rt = runtime_sections(load_controller(controller_cfg))
+    control = load_control(controller_cfg)  # controller.yaml parsed once
+    exp = with_path(EXPERIMENTS[name], control, path)
+    rt = runtime_sections(control.file)
     emu: EmulatorConfig = load_emulator(emulator_cfg)
     duration = exp.duration_s if duration is None else duration
     if duration <= min(exp.settle_s, 3.0):
@@ -64,7 +75,7 @@ def run_paper_experiment(
     if plot_dir:
         from cpmctl.experiments.plots import plot_runs
 
-        out["figures"] = plot_runs(name, circle_of(control, exp.path), traces, plot_dir)
+        out["figures"] = plot_runs(name, control.path(exp.path), traces, plot_dir)
     if mcap_path:
         from cpmctl.experiments.mcap_export import write_experiment_mcap
 
@@ -94,11 +105,12 @@ def _stable_integrator(cfg: EmulatorConfig, check) -> EmulatorConfig:
 
 
 def run_sweep(
-    controller_cfg, emulator_cfg, samples=20, duration=None, transport="virtual", seed=0, plot_dir=None, progress=True
+    controller_cfg, emulator_cfg, samples=20, duration=None, transport="virtual", seed=0, plot_dir=None, progress=True,
+    path=None,
 ) -> dict:
-    exp = EXPERIMENTS[SWEEP_BASE]
-    control = load_control(controller_cfg)
-    rt = runtime_sections(load_controller(controller_cfg))
+    control = load_control(controller_cfg)  # controller.yaml parsed once
+    exp = with_path(EXPERIMENTS[SWEEP_BASE], control, path)
+    rt = runtime_sections(control.file)
     base = load_emulator(emulator_cfg)
     duration = exp.duration_s if duration is None else duration
     rng = np.random.default_rng(seed)
@@ -129,7 +141,7 @@ def run_sweep(
             "percentiles": {k: summarise(v) for k, v in lists.items() if k != "faults"},
             "faulted_runs": int(sum(1 for f in lists["faults"] if f)),
         }
-    robust = per_run["robust"]
+    robust = per_run[exp.runs[0].name]  # the robust law's run
     ok = [mx <= 3.0 and f == 0 for mx, f in zip(robust["transversal_max_mm"], robust["faults"], strict=True)]
     out = {
         "experiment": "robustness-sweep",

@@ -95,8 +95,8 @@ JSON_SCHEMAS: dict[str, tuple[str, dict]] = {
             "x_mm": {**_NUM, "description": "wrist along Y_c1 from the centre o_c [mm]"},
             "y_mm": {**_NUM, "description": "wrist along Y_c2 from the centre o_c [mm]"},
             "z_mm": {**_NUM, "description": "wrist along Y_c3 (out of the plane) [mm]"},
-            "ref_x_mm": {**_NUM, "description": "the circle at the same angle, along Y_c1 [mm]"},
-            "ref_y_mm": {**_NUM, "description": "the circle at the same angle, along Y_c2 [mm]"},
+            "ref_x_mm": {**_NUM, "description": "the path's point nearest the wrist, along Y_c1 [mm]"},
+            "ref_y_mm": {**_NUM, "description": "the path's point nearest the wrist, along Y_c2 [mm]"},
         },
         "required": ["path", "x_mm", "y_mm", "z_mm"],
     }),
@@ -177,13 +177,12 @@ class Publisher:
         points = F.joint_points(q, *self.geometry)
         wrist = points[3]
         self.trace.append(wrist)
-        circle = self.paths.get(path) if path else None
-        if circle is not None:
-            x, y, z = F.in_path_plane(wrist, circle.centre, circle.frame)
-            th = math.atan2(y, x)
-            r = circle.radius * 1e3
+        spec = self.paths.get(path) if path else None
+        if spec is not None:
+            x, y, z = F.in_path_plane(wrist, spec.centre, spec.frame)
+            rx, ry, _ = F.in_path_plane(spec.nearest_point(wrist, 1e-9), spec.centre, spec.frame)
             self._json(TOPIC_PATH_PLANE, {"path": path, "x_mm": x * 1e3, "y_mm": y * 1e3, "z_mm": z * 1e3,
-                                          "ref_x_mm": r * math.cos(th), "ref_y_mm": r * math.sin(th)}, t_ns)
+                                          "ref_x_mm": rx * 1e3, "ref_y_mm": ry * 1e3}, t_ns)
         self.messages += 4
         if scene:
             self.scene.log(self._scene(stamp, points, path), log_time=t_ns)
@@ -204,7 +203,7 @@ class Publisher:
             entities.append(SceneEntity(
                 timestamp=stamp, frame_id=F.BASE_FRAME, id=f"path/{name}",
                 lines=[LinePrimitive(type=LinePrimitiveLineType.LineLoop, thickness=0.004, scale_invariant=False,
-                                     points=[_p3(p) for p in F.circle_points(c.centre, c.radius, c.frame)],
+                                     points=[_p3(p) for p in c.outline()],
                                      color=_PATH_COLOR)]))
         if len(self.trace) > 1:
             entities.append(SceneEntity(

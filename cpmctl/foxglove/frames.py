@@ -79,13 +79,6 @@ def joint_points(q, d1: float, a2: float, a3: float, a4: float) -> np.ndarray:
     return np.array([np.zeros(3)] + [f[:3, 3] for f in frames])
 
 
-def circle_points(centre, radius: float, frame, n: int = 128) -> np.ndarray:
-    """(n, 3) points of the path circle (17): o_c + r (cos th Y_c1 + sin th Y_c2)."""
-    Y = np.asarray(frame, dtype=float)
-    th = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    return np.asarray(centre, dtype=float) + radius * (np.cos(th)[:, None] * Y[0] + np.sin(th)[:, None] * Y[1])
-
-
 def in_path_plane(p, centre, frame) -> tuple[float, float, float]:
     """Coordinates of point p in the path's frame: (along Y_c1, along Y_c2, along Y_c3) from o_c."""
     Y = np.asarray(frame, dtype=float)

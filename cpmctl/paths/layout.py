@@ -19,7 +19,8 @@ from __future__ import annotations
 
 # --- kinds -------------------------------------------------------------------------------------
 PATH_CIRCLE = 1
-KIND_NAMES = {"circle": PATH_CIRCLE}
+PATH_ELLIPSE = 2
+# (the names of the kinds, their specs and config sections: cpmctl.paths.registry)
 
 # --- status codes returned by the path kernels ---------------------------------------------------
 PATH_OK = 0
@@ -47,3 +48,16 @@ C_FRAME = 3
 C_RADIUS = 12
 C_PSI = 13
 CIRCLE_LEN = 14
+
+# --- ellipse parameters (cpmctl.paths.ellipse): the circle's layout with r -> a, then b and the ---
+# arc-length series. params[E_A] = a (semi-axis along Y_c1), params[E_B] = b (along Y_c2) [m];
+# arc(theta) = params[E_F0] theta + sum_k params[E_COEF + k - 1] sin(2 k theta), k = 1..E_NCOEF [m].
+E_CENTRE = C_CENTRE
+E_FRAME = C_FRAME
+E_A = C_RADIUS
+E_PSI = C_PSI
+E_B = 14
+E_F0 = 15  # mean of |d sigma / d theta| over a turn: the perimeter is 2 pi E_F0
+E_COEF = 16
+E_NCOEF = 64
+ELLIPSE_LEN = E_COEF + E_NCOEF

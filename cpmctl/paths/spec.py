@@ -1,4 +1,12 @@
-"""Validated path definitions and their packing into ``(kind, params)`` for the kernels.
+"""Validated path definitions, their packing into ``(kind, params)`` for the kernels, their
+controller.yaml sections, and the NumPy geometry the rest of cpmctl asks of a path.
+
+Every path spec (this circle, :class:`cpmctl.paths.ellipse_spec.EllipsePath`) answers the same
+questions, so nothing outside :mod:`cpmctl.paths` tests which kind it has: ``params()``,
+``period``, ``point(arc)``, ``to_frame(y)``, ``transversal_distance(y)``, ``inside_depth(y)``,
+``tangential_speed(y, yd)``, ``nearest_point(y, axis_tolerance)``, ``offset_point(theta, radial,
+normal)``, ``outline(n)`` and ``axis_clearance`` (how far the curve keeps from the set where its
+projection is undefined). The kinds are listed in :mod:`cpmctl.paths.registry`.
 
 :class:`CirclePath` checks what the paper assumes but does not enforce (MODEL_NOTES item 3):
 the frame [Y_c1 Y_c2 Y_c3] must be orthonormal AND right-handed (Y_c3 = Y_c1 x Y_c2, det +1).
@@ -9,10 +17,12 @@ defect; it is never "fixed" silently (the paper's Fig. 3 caption frame is left-h
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from cpmctl.config.schema import gt, param
 from cpmctl.errors import PathError
 from cpmctl.paths import layout as L
 
@@ -71,6 +81,57 @@ class CirclePath:
         p = np.asarray(self.centre) + self.radius * (math.cos(th) * Y[0] + math.sin(th) * Y[1])
         return np.array([p[0], p[1], p[2], self.psi])
 
+    # --- NumPy geometry (experiments, approach, displays); rows of y are wrist points [m] ---------
+    @property
+    def axis_clearance(self) -> float:
+        """Distance from the circle to its axis, where pi (19) is undefined: r [m]."""
+        return float(self.radius)
+
+    def to_frame(self, y: np.ndarray) -> np.ndarray:
+        """y_c = Y^T (y - o_c), row-wise for y of shape (n, 3); inverse of (16)."""
+        return (np.asarray(y) - np.asarray(self.centre, float)) @ np.asarray(self.frame, float).T
+
+    def transversal_distance(self, y: np.ndarray) -> np.ndarray:
+        """Euclidean distance [m] from each wrist position (n, 3) to the nearest point of the circle."""
+        yc = self.to_frame(y)
+        rho = np.hypot(yc[:, 0], yc[:, 1])
+        return np.hypot(rho - float(self.radius), yc[:, 2])
+
+    def inside_depth(self, y: np.ndarray) -> np.ndarray:
+        """How far [m] inside the cylinder of radius r (toward its axis) each point is; 0 outside."""
+        yc = self.to_frame(y)
+        return np.maximum(0.0, float(self.radius) - np.hypot(yc[:, 0], yc[:, 1]))
+
+    def tangential_speed(self, y: np.ndarray, yd: np.ndarray) -> np.ndarray:
+        """Speed [m/s] along the circle's direction of travel (counter-clockwise about Y_c3)."""
+        yc = self.to_frame(y)
+        vc = np.asarray(yd) @ np.asarray(self.frame, float).T
+        rho = np.maximum(np.hypot(yc[:, 0], yc[:, 1]), 1e-12)
+        return (yc[:, 0] * vc[:, 1] - yc[:, 1] * vc[:, 0]) / rho
+
+    def nearest_point(self, y: np.ndarray, axis_tolerance: float) -> np.ndarray:
+        """The point of the circle (16)-(17) nearest the wrist point y (3,) [m]. Within
+        ``axis_tolerance`` of the axis every circle point is (nearly) as near; sigma(0) = o_c + r Y_c1
+        is taken there."""
+        Y = np.asarray(self.frame, dtype=float)
+        c = np.asarray(self.centre, dtype=float)
+        local = Y @ (np.asarray(y, dtype=float)[:3] - c)  # y_c = T^-1(y)
+        rho = math.hypot(local[0], local[1])
+        u = np.array([1.0, 0.0]) if rho < axis_tolerance else local[:2] / rho
+        return c + self.radius * (u[0] * Y[0] + u[1] * Y[1])
+
+    def offset_point(self, theta: float, radial: float, normal: float) -> np.ndarray:
+        """(4,) output: ``radial`` [m] beyond the circle at angle ``theta``, ``normal`` [m] along
+        Y_c3, at the path's pitch (where the experiments start)."""
+        local = np.array([(self.radius + radial) * math.cos(theta), (self.radius + radial) * math.sin(theta), normal])
+        return np.r_[np.asarray(self.centre, float) + np.asarray(self.frame, float).T @ local, self.psi]
+
+    def outline(self, n: int = 128) -> np.ndarray:
+        """(n, 3) points of the circle (17) at equal angles from theta = 0 (for drawing)."""
+        Y = np.asarray(self.frame, dtype=float)
+        th = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+        return np.asarray(self.centre, float) + self.radius * (np.cos(th)[:, None] * Y[0] + np.sin(th)[:, None] * Y[1])
+
 
 def check_frame(name: str, frame) -> None:
     """Raise PathError unless ``frame`` = (Y_c1, Y_c2, Y_c3) is orthonormal and right-handed."""
@@ -97,3 +158,43 @@ def check_frame(name: str, frame) -> None:
             f"is left-handed (det = {det:.6g}): Y_c3 = {Y[2].tolist()} but Y_c1 x Y_c2 = "
             f"{[float(x) + 0.0 for x in cross]}; the frame must be right-handed (Y_c3 = Y_c1 x Y_c2)",
         )
+
+
+# --- controller.yaml sections (the `paths:` entries; cpmctl.paths.registry picks one by `kind`) ----
+Err = Callable[[str, str], None]
+
+
+@dataclass(frozen=True)
+class FrameSection:
+    """The path's frame (16): unit vectors in the output frame {Y1, Y2, Y3}; right-handed."""
+
+    Y_c1: tuple[float, ...] = param(shape=(3,), doc="first in-plane axis (theta = 0 direction)")
+    Y_c2: tuple[float, ...] = param(shape=(3,), doc="second in-plane axis")
+    Y_c3: tuple[float, ...] = param(shape=(3,), doc="plane normal; must equal Y_c1 x Y_c2")
+
+    def rows(self) -> tuple[tuple[float, ...], ...]:
+        return (self.Y_c1, self.Y_c2, self.Y_c3)
+
+
+def check_section(section, err: Err) -> None:
+    """A section's ``_check``: build its spec, report a PathError as a config error at its field."""
+    try:
+        section.to_path("")
+    except PathError as e:
+        err(getattr(e, "field", ""), getattr(e, "detail", str(e)))
+
+
+@dataclass(frozen=True)
+class CircleSection:
+    """``kind: circle``: the circle of (16)-(19)."""
+
+    centre: tuple[float, ...] = param(unit="m", shape=(3,), doc="o_c in the output frame")
+    radius: float = param(unit="m", rule=gt(0), doc="r")
+    frame: FrameSection
+    psi: float = param(unit="rad", default=0.0, doc="end-effector pitch y4 along the path")
+    kind: str = param(default="circle", choices=("circle",))
+
+    _check = check_section
+
+    def to_path(self, name: str) -> CirclePath:
+        return CirclePath(name, tuple(self.centre), self.radius, self.frame.rows(), self.psi)

@@ -29,7 +29,6 @@ from cpmctl.config.runtime import ApproachConfig
 from cpmctl.control.approach import (
     PL_T,
     PL_TA,
-    nearest_circle_point,
     plan_move,
     reference_k,
     target_pose,
@@ -49,10 +48,10 @@ def wrist_point(q: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 def approach_target(q0: np.ndarray, path, P: np.ndarray, axis_tolerance: float, arc0: float | None = None):
     """(y0, y*, distance): the wrist point at q0, where the approach goes, and how far that is [m].
-    y* is the nearest circle point, or sigma(arc0) when a trajectory must start there."""
+    y* is the nearest path point, or sigma(arc0) when a trajectory must start there."""
     y0 = wrist_point(q0, P)
     if arc0 is None:
-        y_star = nearest_circle_point(y0[:3], path.centre, path.frame, path.radius, axis_tolerance)
+        y_star = path.nearest_point(y0[:3], axis_tolerance)
     else:
         sig = np.zeros(4)
         path_point_k(int(path.kind), np.ascontiguousarray(path.params()), float(arc0), sig, np.zeros(4))
@@ -61,10 +60,8 @@ def approach_target(q0: np.ndarray, path, P: np.ndarray, axis_tolerance: float, 
 
 
 def path_distance(y: np.ndarray, path) -> float:
-    """Euclidean distance [m] of the wrist point y (3,) to the circle."""
-    Y = np.asarray(path.frame, dtype=float)
-    local = Y @ (np.asarray(y, float)[:3] - np.asarray(path.centre, float))
-    return math.hypot(math.hypot(local[0], local[1]) - path.radius, local[2])
+    """Euclidean distance [m] of the wrist point y (3,) to the path."""
+    return float(path.transversal_distance(np.asarray(y, float)[None, :3])[0])
 
 
 class ApproachPhase:

@@ -7,8 +7,9 @@ preallocated arrays for ``start`` -- and never waits on anything. A bad request 
 :class:`~cpmctl.errors.CommandError` naming the command, the field and the value.
 
     status                                         the latest status snapshot
-    start   [path NAME] [controller robust|state-feedback|pid] [speed M_S]
-            [trajectory_start ARC_M]               pid only: the reference's arc position at t = 0
+    start   [path NAME] [controller LAW] [speed M_S]  LAW: a name of cpmctl.control.laws
+            [trajectory_start ARC_M]               trajectory tracking only: the reference's arc
+                                                   position at t = 0
     stop                                           controlled stop (speed ramps to 0, then HOLD)
     estop                                          0 V and firmware DISABLE, this cycle
     reset                                          leave FAULT (-> DISABLED), clear firmware faults
@@ -25,11 +26,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from cpmctl.control.runner import PathFollower, PidTracker
+from cpmctl.control import laws
+from cpmctl.control.laws import Law
 from cpmctl.errors import CommandError, CpmError
 
-CONTROLLERS = {"robust": "robust", "state-feedback": "state_feedback", "state_feedback": "state_feedback",
-               "pid": "pid"}
+CONTROLLERS = {name: law.name for name, law in laws.BY_CLI_NAME.items()}  # what `start` accepts -> law
 ALLOWED_KEYS: dict[str, frozenset[str]] = {
     "status": frozenset(),
     "start": frozenset({"path", "controller", "speed", "trajectory_start"}),
@@ -47,9 +48,10 @@ class PreparedRun:
     """A validated ``start``: the law holder with its own arrays, ready for the loop."""
 
     path: str
-    controller: str  # robust | state_feedback | pid
+    controller: str  # the law's canonical name (cpmctl.control.laws)
     speed: float  # eta_2^2ref [m/s]
-    holder: Any  # PathFollower | PidTracker
+    holder: Any  # the law's kernel holder (PathFollower | PidTracker)
+    law: Law  # its registry entry: the mode it runs in, its speed index, ...
 
 
 @dataclass(frozen=True)
@@ -121,10 +123,11 @@ class CommandParser:
             raise CommandError(f"start: 'path' must be a path name, got {path_name!r}")
         if path_name not in self.control.paths:
             raise CommandError(f"start: unknown path {path_name!r} (known: {', '.join(self.control.paths)})")
-        ctl = req.get("controller", "robust")
-        if ctl not in CONTROLLERS:
-            raise CommandError(f"start: 'controller' must be robust, state-feedback or pid, got {ctl!r}")
-        ctl = CONTROLLERS[ctl]
+        name = req.get("controller", laws.DEFAULT.cli_name)
+        if not isinstance(name, str) or name not in laws.BY_CLI_NAME:
+            names = f"{', '.join(laws.CLI_CHOICES[:-1])} or {laws.CLI_CHOICES[-1]}"
+            raise CommandError(f"start: 'controller' must be {names}, got {_short(name)}")
+        law = laws.BY_CLI_NAME[name]
         speed = req.get("speed", self.control.controllers.tangential.speed_ref)
         if not _is_finite_number(speed):
             raise CommandError(f"start: 'speed' must be a finite number in m/s, got {_short(speed)}")
@@ -133,18 +136,15 @@ class CommandParser:
         path = self.control.paths[path_name]
         arc0 = req.get("trajectory_start")
         if arc0 is not None:
-            if ctl != "pid":
-                raise CommandError("start: 'trajectory_start' applies to controller pid only (path following "
-                                   "has no time parametrisation)")
+            if law.follows_path:
+                raise CommandError(f"start: 'trajectory_start' applies to trajectory tracking only, not to "
+                                   f"{law.cli_name} (path following has no time parametrisation)")
             if not _is_finite_number(arc0):
                 raise CommandError(f"start: 'trajectory_start' must be a finite arc position in m, got {_short(arc0)}")
         try:
-            if ctl == "pid":
-                holder = PidTracker(self.control.model.P, path, self.control.pid_gains(float(speed)))
-                if arc0 is not None:
-                    holder.start_at(float(arc0))  # a time-indexed trajectory starts at sigma(arc0)
-            else:
-                holder = PathFollower(self.control.model.P, path, self.control.tfl_gains(ctl, float(speed)))
+            holder = law.build(self.control, path, float(speed))
+            if arc0 is not None:
+                holder.start_at(float(arc0))  # a time-indexed trajectory starts at sigma(arc0)
         except CpmError as err:
             raise CommandError(f"start: {err}") from None
-        return PreparedRun(path_name, ctl, float(speed), holder)
+        return PreparedRun(path_name, law.name, float(speed), holder, law)

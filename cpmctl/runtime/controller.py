@@ -8,7 +8,7 @@ in-process emulator (the experiments)::
 
     ctl = Controller(control, runtime_sections(cfg), link)   # link: e.g. the emulator's PumpedLink
     ctl.handshake()                                          # version, watchdog, first encoder frame
-    ctl.request({"cmd": "start", "path": "paper-fig4", "controller": "robust"})
+    ctl.request({"cmd": "start", "path": "paper-fig4"})                # the default law
     for k in range(n):
         ctl.cycle(k * ctl.period)                            # ctl.rec: this cycle's record
 
@@ -364,7 +364,7 @@ class Controller(ModeActions):
             else:
                 self._fault(FaultCode.LAW_FAULT, f"the {run.controller} law gave no output: {names}", now)
         else:
-            what = "J(q_ref)" if run.controller == "pid" else "beta"
+            what = run.law.margin_of
             f = self.sup.margin(diag[CL.D_MARGIN], what, now) or \
                 self.sup.deviation(diag[CL.D_DISTANCE], self.speed_ref, now)
             if f:
@@ -380,7 +380,7 @@ class Controller(ModeActions):
         run = self.run
         if mode in (Mode.HOLD, Mode.JOG) or self.approach is not None:  # the servo's reference (approach too)
             q_ref, qd_ref, has_ref = self.q_ref, self.qd_ref, True
-        elif run is not None and run.controller == "pid":  # TRAJECTORY, or STOPPING on the PID
+        elif run is not None and not run.law.follows_path:  # TRAJECTORY, or STOPPING on the PID
             q_ref, qd_ref = self.diag[CL.D_QREF : CL.D_QREF + 4], self._pid_qd_ref
             if self._pid_ref_cycle == self.cycles - 1 and dt > 0.0:  # q'_ref: difference of q_ref
                 np.subtract(q_ref, self._pid_ref, out=qd_ref)
@@ -403,7 +403,7 @@ class Controller(ModeActions):
         step = self.rt.stop.deceleration * dt
         v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
         self.speed_ref = v
-        idx = CL.PG_SPEED_REF if self.run.controller == "pid" else CL.G_SPEED_REF
+        idx = self.run.law.speed_index
         holder.gains[idx] = v
         if v == 0.0:
             if self.stop_ramp_done_at == math.inf:

@@ -30,7 +30,6 @@ import threading
 import time
 
 from cpmctl.config.control import load_control
-from cpmctl.config.controller import load_controller
 from cpmctl.config.runtime import RuntimeSections, runtime_sections
 from cpmctl.runtime import rtsched, sdnotify
 from cpmctl.runtime.commands import Command
@@ -63,8 +62,8 @@ class Overrides:
 
 def load_config(path: str, ov: Overrides | None = None) -> tuple[object, RuntimeSections]:
     """(ControlConfig, RuntimeSections) from controller.yaml with the overrides applied."""
-    control = load_control(path)
-    rt = runtime_sections(load_controller(path))
+    control = load_control(path)  # controller.yaml parsed once
+    rt = runtime_sections(control.file)
     ov = ov or Overrides()
     t = rt.transport
     t = dataclasses.replace(

@@ -139,7 +139,7 @@ class ModeActions:
 
     def _start(self, run: PreparedRun | None, now: float) -> dict:
         assert run is not None
-        new = Mode.TRAJECTORY if run.controller == "pid" else Mode.PATH
+        new = Mode[run.law.mode]
         approach = None
         holder = run.holder
         # a PID trajectory told where to start (PidTracker.start_at) must start there

@@ -10,7 +10,7 @@ import numpy as np
 from cpmctl.config.runtime import EstimatorConfig, HoldConfig, JogConfig, SafetyConfig
 from cpmctl.control import layout as CL
 from cpmctl.control.approach import plan_move, reference_k
-from cpmctl.control.runner import PathFollower, PidTracker
+from cpmctl.control.laws import LAWS
 from cpmctl.model.kinematics import inverse_kinematics_k, wrist_output_k
 from cpmctl.model.layout import MOT_R, mot_index
 from cpmctl.paths.kernels import path_point_k
@@ -53,9 +53,8 @@ def warm_up(control) -> float:
     diag = np.zeros(CL.DIAG_LEN)
     motion_check_k(q, qd, diag[CL.D_QREF : CL.D_QREF + 4], qd.copy(), True, u, 1e-3, P,
                    pack_motion_check(SafetyConfig()), np.zeros(MC_S_LEN), np.zeros(MC_W_LEN))
-    for name in control.paths:
-        path = control.paths[name]
-        PathFollower(P, path, control.tfl_gains("robust")).step(q, qd, 1e-3)
-        PidTracker(P, path, control.pid_gains()).step(q, qd, 1e-3)
+    for name in control.paths:  # every law's kernel on every path kind in use
+        for law in LAWS.values():
+            law.build(control, control.paths[name]).step(q, qd, 1e-3)
     fill_record_k(new_record(), 0.0, 0, 0, 0, 0, 0, 0, raw, q, qd, P, diag, u, 0.0, 0.0)
     return time.monotonic() - t0
