@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from cpmctl.paths import layout as L
+import cpmctl.paths.layout as L
 from cpmctl.paths.ellipse_spec import EllipsePath, EllipseSection
 from cpmctl.paths.spec import CirclePath, CircleSection
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from cpmctl.config.schema import gt, param
 from cpmctl.errors import PathError
-from cpmctl.paths import layout as L
+import cpmctl.paths.layout as L
 
 FRAME_TOL = 1e-6  # allowed deviation of Y^T Y from I and of det Y from +1
 
