@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cpmctl.config.schema import each, gt, param
 import cpmctl.paths.layout as L
+from cpmctl.config.schema import each, gt, param
 from cpmctl.paths.spec import FrameSection, check_frame, check_section, path_error
 
 MAX_ASPECT = 4.0  # max(a, b) / min(a, b): the arc-length series of E_NCOEF terms is exact to round-off

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import cpmctl.paths.layout as L
 from cpmctl.config.schema import gt, param
 from cpmctl.errors import PathError
-import cpmctl.paths.layout as L
 
 FRAME_TOL = 1e-6  # allowed deviation of Y^T Y from I and of det Y from +1
 
@@ -75,11 +75,13 @@ class CirclePath:
         return pp
 
     def point(self, arc: float) -> np.ndarray:
-        """sigma (17) at arc position ``arc`` [m] (theta = arc / r): (4,) wrist position and pitch."""
-        Y = np.asarray(self.frame, dtype=float)
-        th = arc / self.radius
-        p = np.asarray(self.centre) + self.radius * (math.cos(th) * Y[0] + math.sin(th) * Y[1])
-        return np.array([p[0], p[1], p[2], self.psi])
+        """sigma (17) at arc position ``arc`` [m] (theta = arc / r): (4,) wrist position and pitch
+        (the kernel's own :func:`cpmctl.paths.circle.circle_point_k`)."""
+        from cpmctl.paths.circle import circle_point_k
+
+        sig = np.zeros(4)
+        circle_point_k(self.params(), float(arc), sig, np.zeros(4))
+        return sig
 
     # --- NumPy geometry (experiments, approach, displays); rows of y are wrist points [m] ---------
     @property
