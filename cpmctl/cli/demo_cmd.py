@@ -49,7 +49,7 @@ from cpmctl.cli.children import (
     wait_notify_ready,
     wait_until,
 )
-from cpmctl.cli.client_cmd import CONTROLLER_CHOICES
+from cpmctl.cli.client_cmd import CONTROLLER_CHOICES, CONTROLLER_HELP
 from cpmctl.cli.demo_view import StatusView, fault_text
 from cpmctl.errors import CommandError, TransportError
 
@@ -87,10 +87,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "README's quick start does, follow a path and show the status live. Ctrl-C, SIGTERM or --duration: "
         "stop on the path, hold, disable (0 V), end both, remove the temporary files.",
     )
-    p.add_argument("--path", metavar="NAME", help="a path of config/controller.yaml: paper-fig3, paper-fig4, ... "
-                   "(default: the first)")
-    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default=CONTROLLER_CHOICES[0],
-                   help="robust TFL (27), plain state feedback, or PID trajectory tracking")
+    p.add_argument("--path", metavar="NAME", help="a path of config/controller.yaml: paper-fig3, paper-fig4, "
+                   "ellipse-fig3, ... (default: the first)")
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, default=CONTROLLER_CHOICES[0], help=CONTROLLER_HELP)
     p.add_argument("--speed", type=float, metavar="MM_S", help="speed along the path in mm/s (default from config)")
     p.add_argument("--transport", choices=("serial", "slcan"), default="serial",
                    help="serial: the framed serial link; slcan: an slcan USB-CAN adapter (python-can)")
