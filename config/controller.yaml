@@ -142,10 +142,19 @@ loop:
   # 20 late cycles in a row is >= 40 ms at half the rate or worse; the host's 2-5 ms hiccups are
   # single late cycles followed by on-time ones. Checked only while a mode drives the motors.
   max_consecutive_misses: 20
-  realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
+  # Where and how the loop thread runs (docs/realtime.md). The loop thread takes the LAST CPU this
+  # process may use and the daemon's other threads (the control socket) move off it; at nice -10
+  # nothing of normal priority takes that CPU from it while it works. `cpmctl emulator` takes the
+  # FIRST CPU (it stands for firmware on its own microcontroller), so on a 2-core development
+  # machine the two never share a CPU. A refusal (no CAP_SYS_NICE / LimitNICE) is a warning in the
+  # log and in `status` (realtime.warnings), never an error. SCHED_FIFO (sched_fifo: true) is for a
+  # PREEMPT_RT machine with the loop's CPU isolated (isolcpus=): with the busy-wait above, a FIFO
+  # thread would hold its CPU against the kernel's own per-CPU work.
+  realtime:                    # needs LimitNICE (and LimitRTPRIO / LimitMEMLOCK for FIFO, mlockall)
     sched_fifo: false
-    priority: 80
-    cpus: ""                   # e.g. "1": pin the loop thread; "" leaves the affinity alone
+    priority: 80               # SCHED_FIFO priority, if sched_fifo
+    nice: -10                  # the loop thread's nice level (normal scheduling)
+    cpus: last                 # "1", "2,3", "0-3", "first", "last"; "" leaves the affinity alone
     mlockall: false
 
 estimator:

@@ -20,7 +20,8 @@ class FakeKernel:
         self.refuse = set(refuse)
         self.allowed = set(allowed)
         self.calls = []
-        self.limits = {resource.RLIMIT_RTPRIO: (rtprio, rtprio), resource.RLIMIT_MEMLOCK: (memlock, memlock)}
+        self.limits = {resource.RLIMIT_RTPRIO: (rtprio, rtprio), resource.RLIMIT_MEMLOCK: (memlock, memlock),
+                       resource.RLIMIT_NICE: (0, 0)}
 
     def _maybe_refuse(self, what, code=errno.EPERM):
         self.calls.append(what)
@@ -30,8 +31,11 @@ class FakeKernel:
     def set_fifo(self, priority):
         self._maybe_refuse(("fifo", priority))
 
-    def set_affinity(self, cpus):
-        self._maybe_refuse(("affinity", tuple(sorted(cpus))))
+    def set_affinity(self, cpus, tid=0):
+        self._maybe_refuse(("affinity", tuple(sorted(cpus))) if tid == 0 else ("affinity_of", tid, tuple(sorted(cpus))))
+
+    def set_nice(self, nice):
+        self._maybe_refuse(("nice", nice))
 
     def allowed_cpus(self):
         return set(self.allowed)
@@ -122,6 +126,61 @@ def test_invalid_arguments_name_the_key(kwargs, key, text):
 )
 def test_parse_cpus(text, cpus):
     assert rtsched.parse_cpus(text) == cpus
+
+
+@pytest.mark.parametrize(("word", "allowed", "cpus"), [("first", {2, 5, 7}, {2}), ("last", {2, 5, 7}, {7}),
+                                                        ("last", {0}, {0}), (" first ", {0, 1}, {0})])
+def test_the_words_first_and_last_name_the_ends_of_the_usable_cpus(word, allowed, cpus):
+    assert rtsched.parse_cpus(word, allowed=allowed) == cpus
+
+
+def test_the_loop_cpu_is_its_own_the_other_threads_move_to_the_rest():
+    k = FakeKernel(allowed=(0, 1, 2))
+    report = rtsched.apply(cpus="last", others=[101, 102], _sys=k)
+    assert k.calls == [("affinity", (2,)), ("affinity_of", 101, (0, 1)), ("affinity_of", 102, (0, 1))]
+    assert report.ok and "2 other thread(s) kept off it, on [0, 1]" in report.applied
+
+
+def test_on_one_cpu_the_other_threads_stay_where_they_are():
+    k = FakeKernel(allowed=(0,))
+    report = rtsched.apply(cpus="last", others=[101], _sys=k)
+    assert k.calls == [("affinity", (0,))] and report.ok
+
+
+def test_nice_is_applied_to_the_thread_and_a_refusal_names_the_limit():
+    k = FakeKernel()
+    assert rtsched.apply(nice=-10, _sys=k).applied == ["nice -10"] and k.calls == [("nice", -10)]
+    k = FakeKernel(refuse={"nice"})
+    report = rtsched.apply(nice=-10, _sys=k)
+    assert not report.ok and "LimitNICE=-10" in report.warnings[0] and "RLIMIT_NICE is 0" in report.warnings[0]
+
+
+def test_nice_is_not_set_under_sched_fifo_which_is_above_every_nice_level():
+    k = FakeKernel(rtprio=99)
+    rtsched.apply(sched_fifo=True, priority=50, nice=-10, _sys=k)
+    assert ("nice", -10) not in k.calls and ("fifo", 50) in k.calls
+
+
+@pytest.mark.parametrize("nice", [-21, 20, 1.5, True])
+def test_an_invalid_nice_names_the_key(nice):
+    with pytest.raises(ConfigError) as ei:
+        rtsched.apply(nice=nice, source="controller.yaml", _sys=FakeKernel())
+    assert ei.value.key_path == "loop.realtime.nice"
+
+
+def test_the_real_nice_call_sets_this_thread_only():
+    import threading
+
+    seen = {}
+
+    def worker():
+        rtsched._Syscalls().set_nice(5)  # raising one's own nice is always permitted
+        seen["worker"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen["worker"] == os.getpriority(os.PRIO_PROCESS, 0) + 5 or seen["worker"] == 19
 
 
 def test_this_test_process_is_not_real_time():

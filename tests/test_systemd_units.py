@@ -9,8 +9,10 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
+import yaml
 
-SYSTEMD = Path(__file__).resolve().parent.parent / "systemd"
+ROOT = Path(__file__).resolve().parent.parent
+SYSTEMD = ROOT / "systemd"
 
 
 def parse_unit(path: Path) -> dict[str, dict[str, list[str]]]:
@@ -86,6 +88,9 @@ def test_daemon_directories_user_and_numba_cache(daemon):
 
 def test_daemon_real_time_limits_and_stop_behaviour(daemon):
     assert int(one(daemon, "Service", "LimitRTPRIO")) >= 80  # the config's default loop priority
+    shipped_nice = yaml.safe_load(open(ROOT / "config" / "controller.yaml"))["loop"]["realtime"]["nice"]
+    assert int(one(daemon, "Service", "LimitNICE")) <= shipped_nice  # the shipped loop nice level is permitted
+    assert "Nice" not in daemon["Service"]  # the nice level is the loop thread's, not the whole process's
     assert one(daemon, "Service", "LimitMEMLOCK") == "infinity"
     assert "CPUSchedulingPolicy" not in daemon["Service"]  # real time is the loop thread's opt-in
     assert one(daemon, "Service", "KillSignal") == "SIGTERM"

@@ -2,11 +2,18 @@
 
     cpmctl emulator --config config/emulator.yaml --transport serial|slcan|virtual --link PATH
                     [--socket PATH] [--clock lockstep|realtime] [--busy-poll]
+                    [--cpus SPEC] [--nice N] [--fifo PRIORITY]
 
 serial and slcan create a pty and make PATH a symlink to it (removed on exit); the daemon opens
 PATH as its serial port, or with python-can's slcan interface. ``--socket`` serves the status
 (``cpmctl --socket PATH status --json``) and run-time fault injection. SIGTERM or SIGINT: 0 V,
 links and socket removed, exit 0. Start-up information goes to stderr; nothing to stdout.
+
+The emulator stands for firmware on its own microcontroller, which never waits for the host's
+other work. On a development machine its loop thread therefore takes, by default, the FIRST CPU
+this process may use (the daemon's shipped loop.realtime takes the last) at nice -10, so that
+neither the daemon's busy-wait nor a test run beside them delays a reply (docs/realtime.md).
+A refusal (no CAP_SYS_NICE) is a warning, never an error. ``--cpus ''`` and ``--nice 0`` turn it off.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import signal
 import sys
 import threading
 
+from cpmctl.config.cpus import cpu_spec_error
 from cpmctl.emulator.choices import CLOCKS, REALTIME, TRANSPORTS
 
 
@@ -30,7 +38,43 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="realtime: the plant runs on the wall clock; lockstep: one period per voltage command")
     p.add_argument("--busy-poll", action="store_true",
                    help="poll the link without sleeping, as firmware does (takes a whole core)")
+    p.add_argument("--cpus", type=_cpus, default=DEFAULT_CPUS, metavar="SPEC",
+                   help=f"CPUs of the loop thread: '1', '0-3', 'first', 'last', or '' to leave them "
+                        f"(default {DEFAULT_CPUS!r})")
+    p.add_argument("--nice", type=_nice, default=DEFAULT_NICE, metavar="N",
+                   help=f"nice level of the loop thread, -20..19 (default {DEFAULT_NICE})")
+    p.add_argument("--fifo", type=_fifo, default=0, metavar="PRIORITY",
+                   help="run the loop thread SCHED_FIFO at this priority (1..99) instead of a nice level")
     p.set_defaults(run=run)
+
+
+DEFAULT_CPUS = "first"  # the daemon's shipped loop.realtime.cpus is "last"
+DEFAULT_NICE = -10
+
+
+def _cpus(text: str) -> str:
+    why = cpu_spec_error(text)
+    if why:
+        raise argparse.ArgumentTypeError(why)
+    return text
+
+
+def _ranged(text: str, lo: int, hi: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [{lo}, {hi}], got {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"must be an integer in [{lo}, {hi}], got {value}")
+    return value
+
+
+def _nice(text: str) -> int:
+    return _ranged(text, -20, 19)
+
+
+def _fifo(text: str) -> int:
+    return _ranged(text, 1, 99)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,11 +94,28 @@ def run(args: argparse.Namespace) -> int:
                             busy_poll=args.busy_poll) as server:
             where = f"{args.link} -> {server.slave_path}" if server.slave_path else f"channel {args.link}"
             sock = f", status socket {socket_path}" if socket_path else ""
+            placed = _place_loop_thread(args)
             print(f"cpmctl emulator: ready: {args.transport} on {where}{sock}, clock {args.clock}, "
-                  f"scenario {args.config}", file=sys.stderr, flush=True)
+                  f"scenario {args.config}{placed}", file=sys.stderr, flush=True)
             server.serve(stop)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
     print("cpmctl emulator: stopped", file=sys.stderr, flush=True)
     return 0
+
+
+def _place_loop_thread(args: argparse.Namespace) -> str:
+    """Apply --cpus / --nice / --fifo to this (the serving) thread; the socket thread moves off
+    its CPU. Returns the start-up line's note; refusals are printed as warnings."""
+    if not (args.cpus or args.nice or args.fifo):
+        return ""
+    from cpmctl.runtime import rtsched
+
+    me = threading.get_native_id()
+    others = [t.native_id for t in threading.enumerate() if t.native_id not in (None, me)]
+    report = rtsched.apply(bool(args.fifo), args.fifo or 80, args.cpus, nice=0 if args.fifo else args.nice,
+                           others=others, source="cpmctl emulator", key_prefix="emulator")
+    for text in report.warnings:
+        print(f"cpmctl emulator: warning: {text}", file=sys.stderr, flush=True)
+    return f", loop thread: {', '.join(report.applied)}" if report.applied else ""

@@ -11,20 +11,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from cpmctl.config.cpus import cpu_spec_error
 from cpmctl.config.schema import between, each, ge, gt, param
 from cpmctl.ipc_guard import Limits
 
 Err = Callable[[str, str], None]
-
-
-def _cpu_list(v: str) -> str | None:
-    """'' (leave affinity alone) or a comma-separated list of CPU numbers, e.g. '1' or '2,3'."""
-    if v == "":
-        return None
-    parts = v.split(",")
-    if not all(p.strip().isdigit() for p in parts):
-        return f"must be '' or a comma-separated list of CPU numbers like '1' or '2,3', got {v!r}"
-    return None
 
 
 def _socket_path(v: str) -> str | None:
@@ -41,11 +32,16 @@ def nonempty(v: str) -> str | None:
 
 @dataclass(frozen=True)
 class RealtimeConfig:
-    """Opt-in real-time scheduling (never in tests; a spinning FIFO thread starves a small box)."""
+    """How the process's real-time thread is scheduled (docs/realtime.md): SCHED_FIFO or a nice
+    level, CPU affinity, mlockall. The daemon's loop.realtime and the emulator's host.realtime."""
 
     sched_fifo: bool = param(default=False, doc="run the loop thread SCHED_FIFO")
     priority: int = param(default=80, rule=between(1, 99), doc="SCHED_FIFO priority")
-    cpus: str = param(default="", rule=_cpu_list, doc="CPU affinity, e.g. '1' or '2,3'; '' = unchanged")
+    nice: int = param(default=0, rule=between(-20, 19),
+                      doc="the loop thread's nice level under normal scheduling (ignored with sched_fifo)")
+    cpus: str = param(default="", rule=cpu_spec_error,
+                      doc="CPU affinity: '1', '2,3', '0-3', 'first', 'last' (of the CPUs this process may use); "
+                          "'' = unchanged")
     mlockall: bool = param(default=False, doc="lock all current and future pages in RAM")
 
 

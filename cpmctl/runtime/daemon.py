@@ -137,8 +137,10 @@ class Daemon:
         log.info("control socket %s", rt.socket.path)
         self._open_telemetry(rt)
         r = rt.loop.realtime  # 5
-        if r.sched_fifo or r.cpus or r.mlockall:
-            self.rt_report = rtsched.apply(r.sched_fifo, r.priority, r.cpus, r.mlockall,
+        if r.sched_fifo or r.cpus or r.mlockall or r.nice:
+            me = threading.get_native_id()
+            others = [t.native_id for t in threading.enumerate() if t.native_id not in (None, me)]
+            self.rt_report = rtsched.apply(r.sched_fifo, r.priority, r.cpus, r.mlockall, r.nice, others=others,
                                            busy_fraction=rt.loop.spin_us * 1e-6 / rt.loop.period,
                                            source=self.config_path)
 

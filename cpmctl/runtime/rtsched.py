@@ -1,4 +1,4 @@
-"""Opt-in real-time set-up for the loop thread: SCHED_FIFO, CPU affinity, mlockall.
+"""Opt-in real-time set-up for the loop thread: SCHED_FIFO or a nice level, CPU affinity, mlockall.
 
 Nothing here runs unless asked for (config ``loop.realtime``): a spinning SCHED_FIFO thread can
 starve a small development machine, and the tests never enable it. Each request that the
@@ -24,14 +24,17 @@ import logging
 import os
 import platform
 import resource
+import threading
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+from cpmctl.config.cpus import parse_cpus as _parse_cpus
 from cpmctl.errors import ConfigError
 
 log = logging.getLogger("cpmctl.rtsched")
 
 FIFO_PRIORITY_MIN, FIFO_PRIORITY_MAX = 1, 99
+NICE_MIN, NICE_MAX = -20, 19
 THROTTLE_MARGIN = 0.10  # the loop's own work comes on top of its busy-wait share
 
 # mlockall flags from <sys/mman.h>: 1, 2 on x86, arm, riscv; other values on powerpc, sparc, alpha.
@@ -67,8 +70,12 @@ class _Syscalls:
     def set_fifo(self, priority: int) -> None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
 
-    def set_affinity(self, cpus: set[int]) -> None:
-        os.sched_setaffinity(0, cpus)
+    def set_nice(self, nice: int) -> None:
+        # Linux keeps a nice value per thread: PRIO_PROCESS with the thread's id sets this thread's
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+
+    def set_affinity(self, cpus: set[int], tid: int = 0) -> None:
+        os.sched_setaffinity(tid, cpus)
 
     def allowed_cpus(self) -> set[int]:
         return set(os.sched_getaffinity(0))
@@ -92,29 +99,15 @@ class _Syscalls:
         return None if runtime < 0 or period <= 0 else (runtime, period)
 
 
-def parse_cpus(cpus: str | Iterable[int] | None, *, source: str = "realtime", key: str = "cpus") -> set[int]:
-    """'' / None / [] -> empty (leave affinity alone); '1', '2,3', '0-3', or ints -> a set of CPUs."""
-    if cpus is None:
-        return set()
-    if isinstance(cpus, str):
-        out: set[int] = set()
-        for part in (p.strip() for p in cpus.split(",")):
-            if not part:
-                continue
-            lo, sep, hi = part.partition("-")
-            if not lo.isdigit() or (sep and not hi.isdigit()):
-                raise ConfigError(source, key, f"must be CPU numbers like '1', '2,3' or '0-3', got {cpus!r}")
-            first, last = int(lo), int(hi) if sep else int(lo)
-            if last < first:
-                raise ConfigError(source, key, f"range {part!r} is empty")
-            out.update(range(first, last + 1))
-        return out
-    out = set()
-    for c in cpus:
-        if isinstance(c, bool) or not isinstance(c, int) or c < 0:
-            raise ConfigError(source, key, f"CPU numbers must be integers >= 0, got {c!r}")
-        out.add(c)
-    return out
+def parse_cpus(cpus: str | Iterable[int] | None, *, source: str = "realtime", key: str = "cpus",
+               allowed: Iterable[int] | None = None) -> set[int]:
+    """'' / None / [] -> empty (leave affinity alone); '1', '2,3', '0-3', 'first', 'last', or ints ->
+    a set of CPUs (:func:`cpmctl.config.cpus.parse_cpus`; the words resolve against ``allowed``,
+    default the CPUs this process may use). Raises ConfigError naming ``source`` and ``key``."""
+    try:
+        return _parse_cpus(cpus, os.sched_getaffinity(0) if allowed is None else allowed)
+    except ValueError as err:
+        raise ConfigError(source, key, str(err)) from None
 
 
 def apply(
@@ -122,22 +115,29 @@ def apply(
     priority: int = 80,
     cpus: str | Iterable[int] | None = None,
     mlockall: bool = False,
+    nice: int = 0,
     *,
+    others: Iterable[int] = (),
     busy_fraction: float = 0.0,
     source: str = "realtime",
+    key_prefix: str = "loop.realtime",
     _sys: _Syscalls | None = None,
 ) -> RealtimeReport:
     """Apply the requested real-time settings to the calling thread (and mlockall to the process).
 
     Arguments mirror config ``loop.realtime``: ``sched_fifo`` with ``priority`` (1..99), ``cpus``
-    (see :func:`parse_cpus`; empty = unchanged), ``mlockall``. ``busy_fraction``: the share of
+    (see :func:`parse_cpus`; empty = unchanged), ``mlockall``, ``nice`` (-20..19, the thread's
+    nice level under normal scheduling; ignored with SCHED_FIFO, which is above every nice level).
+    ``others``: the native ids of the process's other threads (the socket thread): with ``cpus``
+    they are moved to the remaining CPUs, so that the CPU of the loop is the loop's alone.
+    ``busy_fraction``: the share of
     each period the loop busy-waits (loop.spin_us / period); a SCHED_FIFO thread that spins
     close to the kernel's real-time share (sched_rt_runtime_us / sched_rt_period_us) is stopped
     by the kernel for the rest of each period of that throttle, which is warned about. Invalid arguments raise
     :class:`~cpmctl.errors.ConfigError` naming ``source`` and the key; refusals by the kernel
     become warnings in the returned report (also logged). Nothing requested -> nothing done.
     """
-    key = "loop.realtime"
+    key = key_prefix
     if not isinstance(sched_fifo, bool) or not isinstance(mlockall, bool):
         raise ConfigError(source, key, "sched_fifo and mlockall must be true or false")
     if sched_fifo and (
@@ -150,8 +150,10 @@ def apply(
             f"{key}.priority",
             f"must be an integer in [{FIFO_PRIORITY_MIN}, {FIFO_PRIORITY_MAX}], got {priority!r}",
         )
-    cpu_set = parse_cpus(cpus, source=source, key=f"{key}.cpus")
+    if isinstance(nice, bool) or not isinstance(nice, int) or not NICE_MIN <= nice <= NICE_MAX:
+        raise ConfigError(source, f"{key}.nice", f"must be an integer in [{NICE_MIN}, {NICE_MAX}], got {nice!r}")
     sysc = _sys or _Syscalls()
+    cpu_set = parse_cpus(cpus, source=source, key=f"{key}.cpus", allowed=sysc.allowed_cpus()) if cpus else set()
     report = RealtimeReport()
 
     if cpu_set:
@@ -162,8 +164,25 @@ def apply(
                 raise OSError(errno.EINVAL, f"CPU {missing} not available (this process may use {sorted(allowed)})")
             sysc.set_affinity(cpu_set)
             report.applied.append(f"affinity {sorted(cpu_set)}")
+            rest = allowed - cpu_set
+            moved = [tid for tid in others if rest and _moved(sysc, tid, rest)]
+            if moved:
+                report.applied.append(f"{len(moved)} other thread(s) kept off it, on {sorted(rest)}")
         except OSError as err:
             report.warnings.append(f"CPU affinity {sorted(cpu_set)} not applied: {err.strerror or err}")
+
+    if nice and not sched_fifo:  # a SCHED_FIFO thread is above every nice level anyway
+        try:
+            sysc.set_nice(nice)
+            report.applied.append(f"nice {nice}")
+        except OSError as err:
+            hint = ""
+            if err.errno in (errno.EPERM, errno.EACCES):
+                soft, _ = sysc.rlimit(resource.RLIMIT_NICE)
+                hint = (f" (RLIMIT_NICE is {_lim(soft)}: set LimitNICE={nice} or lower in the unit,"
+                        " or grant CAP_SYS_NICE)")
+            report.warnings.append(f"nice {nice} not permitted: {err.strerror or err}{hint}; running at the "
+                                   "default priority, expect larger period errors on a busy machine")
 
     if sched_fifo:
         try:
@@ -210,6 +229,14 @@ def apply(
     for text in report.warnings:
         log.warning("real-time: %s", text)
     return report
+
+
+def _moved(sysc: _Syscalls, tid: int, cpus: set[int]) -> bool:
+    try:
+        sysc.set_affinity(cpus, tid)
+    except OSError:  # the thread ended meanwhile: nothing to keep off
+        return False
+    return True
 
 
 def _lim(v: int) -> str:
