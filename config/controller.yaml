@@ -134,6 +134,14 @@ loop:
   # period error p50 120-190 us (spinning: 1-15 us), harmless at 0 V. `status` books the two
   # kinds of cycles apart (loop.spinning, loop.sleeping); the soak judges the spinning ones.
   idle_spin_us: 0.0
+  # The busy-wait runs in compiled code without the GIL (cpmctl/runtime/spin.py), so the control
+  # socket's thread answers `status` between cycles at full speed instead of trading the GIL
+  # with the spinning loop every 50 us; it starts no new work in the last quiet_us before each
+  # deadline, so the cycle does not begin by waiting for the GIL (docs/realtime.md, "The GIL").
+  # 300 us is about twice what one status request costs that thread on the 2-core VM; the rest of
+  # each period after the cycle (~550 us) is the socket's.
+  gil_free_spin: true
+  quiet_us: 300.0
   # LOOP_OVERRUN protects against a loop that can no longer keep its rate (a cycle that takes
   # longer than the period, again and again): the sampled-data laws and the 50 Hz velocity filter
   # are tuned for 1 kHz. It counts consecutive CYCLES that missed a deadline, each once however

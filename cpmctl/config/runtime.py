@@ -59,6 +59,14 @@ class LoopConfig:
         unit="us", default=0.0, rule=between(0.0, 5000.0),
         doc="the spin while no mode drives the motors (DISABLED, FAULT at 0 V); at most spin_us",
     )
+    quiet_us: float = param(
+        unit="us", default=300.0, rule=between(0.0, 900.0),
+        doc="the control socket's thread starts no new work in the last quiet_us before each deadline, "
+            "so the cycle does not wait for the GIL; the rest of each period after the cycle is its own",
+    )
+    gil_free_spin: bool = param(
+        default=True, doc="busy-wait in compiled code without the GIL (cpmctl/runtime/spin.py); false: spin in Python",
+    )
     max_consecutive_misses: int = param(
         default=20, rule=ge(1),
         doc="FAULT (LOOP_OVERRUN) after this many consecutive cycles that missed their deadline, each counted "
@@ -74,6 +82,8 @@ class LoopConfig:
     def _check(self, err: Err) -> None:
         if self.spin_us * 1e-6 >= self.period:
             err("spin_us", f"must be shorter than the period ({self.period * 1e6:g} us), got {self.spin_us:g}")
+        if self.quiet_us * 1e-6 >= self.period:
+            err("quiet_us", f"must be shorter than the period ({self.period * 1e6:g} us), got {self.quiet_us:g}")
         if self.idle_spin_us > self.spin_us:
             err("idle_spin_us", f"must be at most spin_us ({self.spin_us:g} us), got {self.idle_spin_us:g}")
 

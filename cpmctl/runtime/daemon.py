@@ -38,6 +38,7 @@ from cpmctl.runtime.control_server import ControlServer
 from cpmctl.runtime.controller import Controller
 from cpmctl.runtime.loop import FixedRateLoop
 from cpmctl.runtime.modes import Mode
+from cpmctl.runtime.spin import gil_free_spin
 from cpmctl.runtime.warmup import warm_up
 from cpmctl.transport.factory import make_link
 from firmware_protocol import CommandCode
@@ -104,7 +105,8 @@ class Daemon:
         self._phase_until = 0.0
         self._last_mode_count = -1
         self.exit_code = 0
-        # cleared while a cycle runs: the socket thread then waits instead of contending for the GIL
+        # set by the loop after each cycle, cleared loop.quiet_us before the next deadline: the socket
+        # thread waits for it instead of contending for the GIL when the cycle needs it
         self.cycle_gate = threading.Event()
         self.cycle_gate.set()
 
@@ -129,7 +131,9 @@ class Daemon:
         v = self.ctl.fw.version
         log.info("firmware protocol %d.%d (build %d) on %s", v.protocol_major, v.protocol_minor, v.firmware_build,
                  describe_transport(rt.transport))
-        self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us)
+        spin = gil_free_spin() if rt.loop.gil_free_spin else None
+        self.loop = FixedRateLoop(rt.loop.rate_hz, rt.loop.spin_us, spin=spin, gate=self.cycle_gate,
+                                  gate_guard_us=rt.loop.quiet_us)
         self._idle_spin_ns = int(rt.loop.idle_spin_us * 1e3)  # while nothing drives the motors
         self.ctl.timing = self.loop.timing
         self.server = ControlServer.from_config(self.ctl, rt.socket, self.loop.stats,  # 4
@@ -200,14 +204,7 @@ class Daemon:
             self._phase_until = 0.0  # cut the controlled stop short
         self.stop_signal = signum
 
-    def _body(self, tm) -> bool:
-        self.cycle_gate.clear()
-        try:
-            return self._cycle_body(tm)
-        finally:
-            self.cycle_gate.set()
-
-    def _cycle_body(self, tm) -> bool:
+    def _body(self, tm) -> bool:  # the loop clears self.cycle_gate before it and sets it after
         ctl = self.ctl
         now = tm.deadline_ns * 1e-9
         try:

@@ -21,12 +21,20 @@ Each cycle's execution is measured twice: on ``clock`` (wall time, which include
 thread was descheduled) and on ``cpu_clock`` (the thread's own CPU time, what the cycle costs
 whatever else the machine runs).
 
-Time is injectable (``clock``, ``sleep``, ``cpu_clock``) so the deadline arithmetic is tested
-without a real clock.
+The spin itself is injectable (``spin(deadline_ns) -> now_ns``): the daemon passes
+:func:`cpmctl.runtime.spin.gil_free_spin`, which busy-waits without holding the GIL. With a
+``gate`` (a ``threading.Event``) the loop also says when the process's other threads may use the
+GIL: the gate is set after each cycle and cleared ``gate_guard_us`` before the next deadline, so
+a socket thread that checks it before each piece of work (:class:`cpmctl.ipc.JsonLineServer`)
+is out of the way when the cycle starts (docs/realtime.md, "The GIL").
+
+Time is injectable (``clock``, ``sleep``, ``cpu_clock``, ``spin``) so the deadline arithmetic is
+tested without a real clock.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 
@@ -62,6 +70,9 @@ class FixedRateLoop:
         clock: Callable[[], int] = time.monotonic_ns,
         sleep: Callable[[float], None] = time.sleep,
         cpu_clock: Callable[[], int] = time.thread_time_ns,
+        spin: Callable[[int], int] | None = None,
+        gate: threading.Event | None = None,
+        gate_guard_us: float = 0.0,
     ):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -71,6 +82,9 @@ class FixedRateLoop:
         self.clock = clock
         self.sleep = sleep
         self.cpu_clock = cpu_clock
+        self.spin = spin  # None: spin on ``clock`` in Python
+        self.gate = gate
+        self.gate_guard_ns = int(gate_guard_us * 1e3)
         self.timing = LoopTiming(self.spin_ns)
         self._running = False
 
@@ -91,6 +105,16 @@ class FixedRateLoop:
         remaining = deadline_ns - clock()
         if remaining > spin:
             self.sleep((remaining - spin) * 1e-9)
+        gate = self.gate
+        if gate is not None:  # the other threads' time ends gate_guard before the deadline
+            self._spin_to(deadline_ns - self.gate_guard_ns)
+            gate.clear()
+        return self._spin_to(deadline_ns)
+
+    def _spin_to(self, deadline_ns: int) -> int:
+        if self.spin is not None:
+            return self.spin(deadline_ns)
+        clock = self.clock
         now = clock()
         while now < deadline_ns:
             now = clock()
@@ -122,6 +146,8 @@ class FixedRateLoop:
             keep = body(tm)
             cpu_ns = cpu_clock() - cpu0
             end = clock()
+            if self.gate is not None:
+                self.gate.set()  # until gate_guard before the next deadline
             exec_ns = end - wake
             stats.add_cycle(tm.period_error_ns, exec_ns, spin >= full_spin, cpu_ns)
             tm.last_exec_ns = exec_ns
