@@ -138,8 +138,9 @@ loop:
   # socket's thread answers `status` between cycles at full speed instead of trading the GIL
   # with the spinning loop every 50 us; it starts no new work in the last quiet_us before each
   # deadline, so the cycle does not begin by waiting for the GIL (docs/realtime.md, "The GIL").
-  # 300 us is about twice what one status request costs that thread on the 2-core VM; the rest of
-  # each period after the cycle (~550 us) is the socket's.
+  # 300 us is three times what one status request costs that thread on the 2-core VM (~100 us of
+  # CPU: the status dict ~57 us + its JSON ~42 us, medians on the loaded VM); the rest of each
+  # period after the cycle (~550 us) is the socket's.
   gil_free_spin: true
   quiet_us: 300.0
   # LOOP_OVERRUN protects against a loop that can no longer keep its rate (a cycle that takes
