@@ -83,6 +83,8 @@ class SerialLink(FramedStreamLink):
             try:
                 data = os.read(fd, _READ_CHUNK)
             except BlockingIOError:
+                if timeout == 0.0:  # a poll, and nothing waiting: no select(2) needed to say so
+                    return b""
                 data = b""
             if data:
                 return data
