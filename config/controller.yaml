@@ -145,6 +145,15 @@ loop:
   # period error p50 120-190 us (spinning: 1-15 us), harmless at 0 V. `status` books the two
   # kinds of cycles apart (loop.spinning, loop.sleeping); the soak judges the spinning ones.
   idle_spin_us: 0.0
+  # The busy-wait runs in compiled code without the GIL (cpmctl/runtime/spin.py), so the control
+  # socket's thread answers `status` between cycles at full speed instead of trading the GIL
+  # with the spinning loop every 50 us; it starts no new work in the last quiet_us before each
+  # deadline, so the cycle does not begin by waiting for the GIL (docs/realtime.md, "The GIL").
+  # 300 us is three times what one status request costs that thread on the 2-core VM (~100 us of
+  # CPU: the status dict ~57 us + its JSON ~42 us, medians on the loaded VM); the rest of each
+  # period after the cycle (~550 us) is the socket's.
+  gil_free_spin: true
+  quiet_us: 300.0
   # LOOP_OVERRUN protects against a loop that can no longer keep its rate (a cycle that takes
   # longer than the period, again and again): the sampled-data laws and the 50 Hz velocity filter
   # are tuned for 1 kHz. It counts consecutive CYCLES that missed a deadline, each once however
@@ -153,10 +162,19 @@ loop:
   # 20 late cycles in a row is >= 40 ms at half the rate or worse; the host's 2-5 ms hiccups are
   # single late cycles followed by on-time ones. Checked only while a mode drives the motors.
   max_consecutive_misses: 20
-  realtime:                    # opt-in; needs LimitRTPRIO / LimitMEMLOCK (systemd/cpmctl.service)
+  # Where and how the loop thread runs (docs/realtime.md). The loop thread takes the LAST CPU this
+  # process may use and the daemon's other threads (the control socket) move off it; at nice -10
+  # nothing of normal priority takes that CPU from it while it works. `cpmctl emulator` takes the
+  # FIRST CPU (it stands for firmware on its own microcontroller), so on a 2-core development
+  # machine the two never share a CPU. A refusal (no CAP_SYS_NICE / LimitNICE) is a warning in the
+  # log and in `status` (realtime.warnings), never an error. SCHED_FIFO (sched_fifo: true) is for a
+  # PREEMPT_RT machine with the loop's CPU isolated (isolcpus=): with the busy-wait above, a FIFO
+  # thread would hold its CPU against the kernel's own per-CPU work.
+  realtime:                    # needs LimitNICE (and LimitRTPRIO / LimitMEMLOCK for FIFO, mlockall)
     sched_fifo: false
-    priority: 80
-    cpus: ""                   # e.g. "1": pin the loop thread; "" leaves the affinity alone
+    priority: 80               # SCHED_FIFO priority, if sched_fifo
+    nice: -10                  # the loop thread's nice level (normal scheduling)
+    cpus: last                 # "1", "2,3", "0-3", "first", "last"; "" leaves the affinity alone
     mlockall: false
 
 estimator:

@@ -11,20 +11,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from cpmctl.config.cpus import cpu_spec_error
 from cpmctl.config.schema import between, each, ge, gt, param
 from cpmctl.ipc_guard import Limits
 
 Err = Callable[[str, str], None]
-
-
-def _cpu_list(v: str) -> str | None:
-    """'' (leave affinity alone) or a comma-separated list of CPU numbers, e.g. '1' or '2,3'."""
-    if v == "":
-        return None
-    parts = v.split(",")
-    if not all(p.strip().isdigit() for p in parts):
-        return f"must be '' or a comma-separated list of CPU numbers like '1' or '2,3', got {v!r}"
-    return None
 
 
 def _socket_path(v: str) -> str | None:
@@ -41,11 +32,16 @@ def nonempty(v: str) -> str | None:
 
 @dataclass(frozen=True)
 class RealtimeConfig:
-    """Opt-in real-time scheduling (never in tests; a spinning FIFO thread starves a small box)."""
+    """How the process's real-time thread is scheduled (docs/realtime.md): SCHED_FIFO or a nice
+    level, CPU affinity, mlockall. The daemon's loop.realtime and the emulator's host.realtime."""
 
     sched_fifo: bool = param(default=False, doc="run the loop thread SCHED_FIFO")
     priority: int = param(default=80, rule=between(1, 99), doc="SCHED_FIFO priority")
-    cpus: str = param(default="", rule=_cpu_list, doc="CPU affinity, e.g. '1' or '2,3'; '' = unchanged")
+    nice: int = param(default=0, rule=between(-20, 19),
+                      doc="the loop thread's nice level under normal scheduling (ignored with sched_fifo)")
+    cpus: str = param(default="", rule=cpu_spec_error,
+                      doc="CPU affinity: '1', '2,3', '0-3', 'first', 'last' (of the CPUs this process may use); "
+                          "'' = unchanged")
     mlockall: bool = param(default=False, doc="lock all current and future pages in RAM")
 
 
@@ -63,6 +59,14 @@ class LoopConfig:
         unit="us", default=0.0, rule=between(0.0, 5000.0),
         doc="the spin while no mode drives the motors (DISABLED, FAULT at 0 V); at most spin_us",
     )
+    quiet_us: float = param(
+        unit="us", default=300.0, rule=between(0.0, 900.0),
+        doc="the control socket's thread starts no new work in the last quiet_us before each deadline, "
+            "so the cycle does not wait for the GIL; the rest of each period after the cycle is its own",
+    )
+    gil_free_spin: bool = param(
+        default=True, doc="busy-wait in compiled code without the GIL (cpmctl/runtime/spin.py); false: spin in Python",
+    )
     max_consecutive_misses: int = param(
         default=20, rule=ge(1),
         doc="FAULT (LOOP_OVERRUN) after this many consecutive cycles that missed their deadline, each counted "
@@ -78,6 +82,8 @@ class LoopConfig:
     def _check(self, err: Err) -> None:
         if self.spin_us * 1e-6 >= self.period:
             err("spin_us", f"must be shorter than the period ({self.period * 1e6:g} us), got {self.spin_us:g}")
+        if self.quiet_us * 1e-6 >= self.period:
+            err("quiet_us", f"must be shorter than the period ({self.period * 1e6:g} us), got {self.quiet_us:g}")
         if self.idle_spin_us > self.spin_us:
             err("idle_spin_us", f"must be at most spin_us ({self.spin_us:g} us), got {self.idle_spin_us:g}")
 
