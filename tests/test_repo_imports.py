@@ -10,8 +10,6 @@ import pathlib
 import subprocess
 import sys
 
-import pytest
-
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TOOL = ROOT / "tools" / "import_graph.py"
 
@@ -90,8 +88,6 @@ def test_the_tool_runs_on_the_repo_and_its_exit_code_says_whether_there_are_cycl
     assert run.stdout.count("\ncycle ") == len(comps)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 12: cycles being removed by the registry and hostpath branches")
 def test_no_import_cycle_between_files_of_the_repo():
     text, n = load_tool().report(ROOT)
     assert n == 0, text

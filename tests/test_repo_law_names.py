@@ -20,8 +20,6 @@ from __future__ import annotations
 import ast
 import pathlib
 
-import pytest
-
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 LAYERS = ("cpmctl/runtime", "cpmctl/cli", "cpmctl/config")
 LAW_NAMES = frozenset({"robust", "state_feedback", "state-feedback", "pid"})
@@ -87,8 +85,6 @@ def test_the_layers_exist():
         assert list((ROOT / layer).glob("*.py")), layer
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 12: the law registry (registry branch) removes the literals")
 def test_law_names_are_literals_in_at_most_one_file_of_runtime_cli_config():
     found = files_with_law_names()
     listing = "\n".join(f"{f}: {hits}" for f, hits in found.items())

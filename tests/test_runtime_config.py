@@ -80,7 +80,8 @@ def test_bad_values_name_the_key_path_and_the_rule(tmp_path, base, section, key,
 
 def test_cpus_must_be_a_cpu_list(tmp_path, base):
     base["loop"]["realtime"]["cpus"] = "one"
-    with pytest.raises(ConfigError, match=r"loop\.realtime\.cpus: must be '' or a comma-separated list"):
+    with pytest.raises(ConfigError, match=r"loop\.realtime\.cpus: must be CPU numbers like '1', '2,3' or '0-3', "
+                                          r"or 'first' or 'last', got 'one'"):
         load_controller(write(tmp_path, base))
 
 

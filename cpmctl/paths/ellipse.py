@@ -35,6 +35,7 @@ import math
 
 from numba import njit
 
+from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.paths.layout import (
     E_A,
     E_B,
@@ -240,3 +241,12 @@ def ellipse_point_k(pp, arc, sig, dsig):
         dsig[j] = (-a * st * pp[f + j] + b * ct * pp[f + 3 + j]) / sp
     sig[3] = pp[E_PSI]
     dsig[3] = 0.0
+
+
+@njit(cache=True)
+def layout_seen_k():
+    """The packed-array layout (cpmctl.layout_guard) this module's cached kernels were compiled against."""
+    return FINGERPRINT
+
+
+check_compiled_layout(layout_seen_k)
