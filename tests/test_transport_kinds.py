@@ -125,3 +125,19 @@ def test_await_frames_keeps_what_it_read_for_the_next_receives_in_order():
     finally:
         host.close()
         device.close()
+
+
+def test_the_lazy_package_exports_what_its_type_checking_block_names():
+    """cpmctl.transport imports its names on first use; its TYPE_CHECKING block names the same
+    ones (so type checkers and the import-graph check see the package's real dependencies)."""
+    import ast
+    import importlib
+
+    import cpmctl.transport as pkg
+
+    tree = ast.parse(open(pkg.__file__).read())
+    block = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    named = {(node.module, alias.name) for node in block.body for alias in node.names}
+    assert named == {(module, name) for name, module in pkg._EXPORTS.items()}
+    for name, module in pkg._EXPORTS.items():
+        assert getattr(pkg, name) is getattr(importlib.import_module(f"cpmctl.transport.{module}"), name)

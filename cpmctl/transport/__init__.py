@@ -18,6 +18,22 @@ argument parsers) does not pull in python-can and pyserial.
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names of _EXPORTS, for type checkers and tools/import_graph.py
+    from .base import Link as Link
+    from .can_link import CanLink as CanLink
+    from .errors import LinkBusError as LinkBusError
+    from .errors import LinkClosedError as LinkClosedError
+    from .errors import LinkOpenError as LinkOpenError
+    from .factory import make_link as make_link
+    from .kinds import KINDS as KINDS
+    from .kinds import PAIR_KINDS as PAIR_KINDS
+    from .kinds import open_link_pair as open_link_pair
+    from .pty_link import PtyLink as PtyLink
+    from .serial_link import SerialLink as SerialLink
+    from .slcan_adapter import SlcanAdapterCore as SlcanAdapterCore
+    from .slcan_adapter import SlcanPtyAdapter as SlcanPtyAdapter
 
 _EXPORTS = {
     "Link": "base", "CanLink": "can_link", "LinkBusError": "errors", "LinkClosedError": "errors",
@@ -25,7 +41,7 @@ _EXPORTS = {
     "open_link_pair": "kinds", "PtyLink": "pty_link", "SerialLink": "serial_link",
     "SlcanAdapterCore": "slcan_adapter", "SlcanPtyAdapter": "slcan_adapter",
 }
-__all__ = sorted(_EXPORTS)
+__all__ = list(_EXPORTS)
 
 
 def __getattr__(name: str):
