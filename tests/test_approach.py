@@ -153,7 +153,7 @@ def test_estop_during_the_approach_is_zero_volts_at_once(control):
     run(ctl, fw, 200)
     ctl.request({"cmd": "estop"})
     run(ctl, fw, 1)
-    assert ctl.modes.mode == Mode.DISABLED and ctl.approach is None
+    assert ctl.modes.mode == Mode.ESTOP and ctl.approach is None
     assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]
     assert ctl.status()["phase"] is None
 

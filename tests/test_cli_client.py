@@ -86,9 +86,13 @@ def test_hold_then_estop_through_the_cli(live, capsys):
     code, out, _ = cli(capsys, "--socket", path, "hold")
     assert code == 0 and "HOLD" in out
     code, out, _ = cli(capsys, "--socket", path, "estop")
-    assert code == 0 and "DISABLED" in out
+    assert code == 0 and "ESTOP" in out
     with lock:
         assert fw.commands()[-1].name == "DISABLE"
+    code, _, err = cli(capsys, "--socket", path, "hold")  # latched (issue 10): only reset leaves it
+    assert code == 1 and "in ESTOP (estop command at" in err and "reset first" in err
+    code, out, _ = cli(capsys, "--socket", path, "reset")
+    assert code == 0 and "DISABLED" in out
 
 
 def test_a_bad_command_exits_2_with_one_line_naming_it(live, capsys):
@@ -110,8 +114,8 @@ def test_usage_errors_exit_2(live, capsys):
 
 def test_a_refused_command_exits_1(live, capsys):
     path, *_ = live
-    code, _, err = cli(capsys, "--socket", path, "reset")
-    assert code == 1 and "nothing to reset" in err
+    code, _, err = cli(capsys, "--socket", path, "reset")  # DISABLED after the estop's reset above
+    assert code == 1 and "nothing to reset (mode DISABLED)" in err
 
 
 def test_no_daemon_is_one_line_and_exit_1(tmp_path, capsys):

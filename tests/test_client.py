@@ -185,11 +185,12 @@ def test_every_operator_command_has_json(scripted, capsys, argv, request_sent):
 
 
 def test_json_refusal_prints_the_reply_and_exits_1(scripted, capsys):
-    s = scripted(lambda req: b'{"ok": false, "kind": "refused", "error": "nothing to reset"}\n')
-    code = main(["--socket", s.path, "reset", "--json"])
+    refusal = "hold: in ESTOP (estop command at 12.000 s); reset first"  # an estop latches (issue 10)
+    s = scripted(lambda req: (json.dumps({"ok": False, "kind": "refused", "error": refusal}) + "\n").encode())
+    code = main(["--socket", s.path, "hold", "--json"])
     out, err = capsys.readouterr()
-    assert code == 1 and json.loads(out)["error"] == "nothing to reset"
-    assert err.strip() == "cpmctl: error: nothing to reset"
+    assert code == 1 and json.loads(out)["error"] == refusal
+    assert err.strip() == f"cpmctl: error: {refusal}"
 
 
 def test_cli_reports_a_bad_reply_in_one_line(scripted, capsys):

@@ -188,12 +188,17 @@ def test_estop_gives_zero_volts_at_once(rig):
     assert status(rig["sock"])["mode"] == "HOLD"
     assert max(abs(v) for v in status(emu_sock)["applied_voltage_V"]) > 0.1  # holding against gravity
     r = ctl(rig, "estop")
-    assert r.returncode == 0 and "DISABLED" in r.stdout
+    assert r.returncode == 0 and "ESTOP" in r.stdout
     u = wait_for(lambda: (lambda v: v if all(x == 0.0 for x in v) else None)(
         status(emu_sock)["applied_voltage_V"]), 5.0, "0 V at the emulator")  # same cycle: test_runtime_modes
     assert u == [0.0, 0.0, 0.0, 0.0]
     assert status(emu_sock)["state"] == "DISABLED"
     assert status(rig["sock"])["u"] == [0.0, 0.0, 0.0, 0.0]
+    r = ctl(rig, "hold")  # latched (issue 10): refused until an explicit reset
+    assert r.returncode == 1 and "in ESTOP" in r.stderr and "reset first" in r.stderr
+    assert status(rig["sock"])["mode"] == "ESTOP"
+    r = ctl(rig, "reset")
+    assert r.returncode == 0 and "DISABLED" in r.stdout
     assert ctl(rig, "hold").returncode == 0  # hold again before the arm sags (0 V backdrives it)
 
 
@@ -206,8 +211,8 @@ def test_bad_commands_are_clear_one_line_errors(rig):
     assert r.returncode == 2 and "exceeds the limit 0.05 m/s" in r.stderr
     r = ctl(rig, "jog", "--joint", "7", "--velocity", "0.1")
     assert r.returncode == 2 and "invalid choice: 7" in r.stderr
-    r = ctl(rig, "reset")
-    assert r.returncode == 1 and "nothing to reset" in r.stderr
+    r = ctl(rig, "reset")  # in HOLD: nothing latched
+    assert r.returncode == 1 and "nothing to reset (mode HOLD)" in r.stderr
     r = cli("--socket", str(rig["tmp"] / "missing.sock"), "status")
     assert r.returncode == 1 and "no such socket" in r.stderr
 

@@ -76,7 +76,7 @@ def test_estop_gets_through_an_attack_on_the_control_socket_while_following_a_pa
                 f"attacker {counts}; socket {st['socket']}; faults {st['faults']}")
         assert st["faults"] == [], info  # no fault before (or after) the estop
         last = st["transitions"][-1]
-        assert (last["from"], last["to"], last["reason"]) == ("PATH", "DISABLED", "estop command"), info
+        assert (last["from"], last["to"], last["reason"]) == ("PATH", "ESTOP", "estop command"), info
         assert all(x == 0.0 for x in v) and t_zero <= ESTOP_TO_0V, info
         # the attack happened as described, and the daemon defended as designed
         assert counts["idle_connected"] == 1100 and counts["bigint_lines"] > 0, info

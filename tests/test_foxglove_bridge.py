@@ -169,7 +169,7 @@ def test_cpmctl_foxglove_against_a_running_daemon(tmp_path, model):
         assert matched >= 1
         messages = [m.message for _, m in got[TOPIC_LOG]]
         assert messages[0].startswith("mode DISABLED -> HOLD: hold command"), messages
-        assert messages[1].startswith("mode HOLD -> DISABLED"), messages
+        assert messages[1].startswith("mode HOLD -> ESTOP"), messages
         bridge.terminate()
         assert bridge.wait(30) == 0
     finally:

@@ -141,7 +141,7 @@ def test_estop_sends_disable_and_zero_volts_in_the_same_cycle(control):
     ctl.cycle(ctl.now + T)
     assert fw.commands(fw.cycle) == [CommandCode.DISABLE]
     assert fw.voltages(fw.cycle) == [(0.0, 0.0, 0.0, 0.0)]
-    assert ctl.modes.mode == Mode.DISABLED
+    assert ctl.modes.mode == Mode.ESTOP  # latched until reset (test_runtime_estop_latch.py)
     # and the DISABLE frame went out before the voltage frame of that cycle
     kinds = [type(m) for c, m in fw.sent if c == fw.cycle]
     assert kinds.index(DeviceCommand) < kinds.index(VoltageCommand)

@@ -25,7 +25,7 @@ def test_path_modes_are_entered_only_from_rest_and_left_through_stopping_or_hold
     for mode in (Mode.PATH, Mode.TRAJECTORY):
         sources = {m for m, targets in ALLOWED.items() if mode in targets}
         assert sources == {Mode.DISABLED, Mode.HOLD}
-    assert ALLOWED[Mode.STOPPING] == {Mode.HOLD, Mode.DISABLED, Mode.FAULT}
+    assert ALLOWED[Mode.STOPPING] == {Mode.HOLD, Mode.DISABLED, Mode.FAULT, Mode.ESTOP}
     assert Mode.PATH not in ALLOWED[Mode.JOG]  # no start while jogging
 
 

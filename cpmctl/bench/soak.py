@@ -51,7 +51,8 @@ class Step:
 START_FIG3 = {"cmd": "start", "path": "paper-fig3", "controller": "robust", "speed": 0.1}  # 100 mm/s
 STOP_S = 3.0  # s after stop: the 0.1 m/s ramp at 0.25 m/s^2 takes 0.4 s, then HOLD
 
-# THE operator session of issue 10 (item 5). Requests are control-socket JSON (SI units).
+# THE operator session of issue 10 (item 5). Requests are control-socket JSON (SI units). The estop
+# latches (mode ESTOP, 0 V) for its 15 s; the reset after it is what leaves ESTOP, so it succeeds.
 TIMELINE: tuple[Step, ...] = (
     Step("idle", None, 15.0),
     Step("start paper-fig3", START_FIG3, 60.0, driving=True, judge_after_s=15.0),

@@ -45,8 +45,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     for name, text in (
         ("stop", "controlled stop: the path speed ramps to 0, then joint hold"),
-        ("estop", "emergency stop: 0 V and firmware DISABLE at once"),
-        ("reset", "leave FAULT (to DISABLED) and clear the firmware's latched faults"),
+        ("estop", "emergency stop: 0 V and firmware DISABLE at once, latched (ESTOP) until reset"),
+        ("reset", "leave FAULT or ESTOP (to DISABLED) and clear the firmware's latched faults"),
         ("hold", "joint position hold at the current pose (enables the drives)"),
     ):
         p = sub.add_parser(name, help=text)

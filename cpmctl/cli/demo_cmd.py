@@ -340,18 +340,18 @@ class Demo:
         if st.get("mode") in ("PATH", "TRAJECTORY", "STOPPING", "JOG"):
             self._request({"cmd": "stop"})
             budget = abs(p.speed) / p.deceleration + p.stop_timeout + 5.0
-            st = self._wait_mode(("HOLD", "DISABLED", "FAULT"), budget)
+            st = self._wait_mode(("HOLD", "DISABLED", "FAULT", "ESTOP"), budget)
             if st.get("mode") == "FAULT":
                 return self._on_fault(st)
-            if st.get("mode") not in ("HOLD", "DISABLED"):
+            if st.get("mode") not in ("HOLD", "DISABLED", "ESTOP"):
                 _log(f"no HOLD within {budget:g} s (mode {st.get('mode')}); estop")
                 self._request({"cmd": "estop"})
-        if st.get("mode") != "DISABLED":
+        if st.get("mode") not in ("DISABLED", "ESTOP"):  # ESTOP: 0 V already, latched
             reply = self._request({"cmd": "disable"})
             if not reply.get("ok"):
                 _log(f"disable refused: {reply.get('error')}; estop")
                 self._request({"cmd": "estop"})
-            st = self._wait_mode(("DISABLED", "FAULT"), 5.0)
+            st = self._wait_mode(("DISABLED", "FAULT", "ESTOP"), 5.0)
         self.last_status = st
         if st.get("mode") == "FAULT":
             return self._on_fault(st)
@@ -362,7 +362,7 @@ class Demo:
         deadline = time.monotonic() + timeout
         st = self._status()
         while st.get("mode") not in modes and time.monotonic() < deadline:
-            if len(self.signals) >= 2 and st.get("mode") != "DISABLED":  # a second Ctrl-C: estop now
+            if len(self.signals) >= 2 and st.get("mode") not in ("DISABLED", "ESTOP"):  # a second Ctrl-C: estop now
                 self._request({"cmd": "estop"})
                 _log(f"second {self.signals[-1]}: estop")
             time.sleep(0.1)

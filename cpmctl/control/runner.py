@@ -21,6 +21,7 @@ class _KernelController:
     _kernel = None
     _state_len = 0
     _gains_len = 0
+    _speed_index = 0  # where the packed gains hold eta_2^2ref
 
     def __init__(self, P: np.ndarray, path, gains: np.ndarray):
         gains = np.ascontiguousarray(gains, dtype=np.float64)
@@ -35,6 +36,15 @@ class _KernelController:
         self.work = np.zeros(L.WORK_LEN)
         self.u = np.zeros(4)
         self.diag = np.zeros(L.DIAG_LEN)
+
+    @property
+    def speed_ref(self) -> float:
+        """eta_2^2ref now [m/s]: held once, in the packed gains the kernel reads."""
+        return float(self.gains[self._speed_index])
+
+    @speed_ref.setter
+    def speed_ref(self, v: float) -> None:
+        self.gains[self._speed_index] = v
 
     def reset(self) -> None:
         """Forget the integrators and the arc position (the next step starts afresh)."""
@@ -54,6 +64,7 @@ class PathFollower(_KernelController):
     _kernel = staticmethod(path_follow_step_k)
     _state_len = L.TFL_STATE_LEN
     _gains_len = L.TFL_GAINS_LEN
+    _speed_index = L.G_SPEED_REF
 
 
 class PidTracker(_KernelController):
@@ -62,6 +73,7 @@ class PidTracker(_KernelController):
     _kernel = staticmethod(pid_track_step_k)
     _state_len = L.PID_STATE_LEN
     _gains_len = L.PID_GAINS_LEN
+    _speed_index = L.PG_SPEED_REF
 
     def start_at(self, arc: float) -> None:
         """Start the reference at arc position ``arc`` [m] instead of the measured projection."""

@@ -222,7 +222,8 @@ class Publisher:
 
     def mode_change(self, t_ns: int, old: str, new: str, reason: str, active_before: bool) -> None:
         """A mode transition, at the level the daemon's journal gives it (modes.py)."""
-        level = "error" if new == "FAULT" else "warning" if new == "DISABLED" and active_before else "info"
+        level = "error" if new == "FAULT" else "warning" if new == "ESTOP" or (
+            new == "DISABLED" and active_before) else "info"
         self.log(t_ns, level, f"mode {old} -> {new}: {reason}", name="cpmctl.modes")
 
     def _json(self, topic: str, obj: dict, t_ns: int) -> None:

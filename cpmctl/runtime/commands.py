@@ -10,8 +10,8 @@ preallocated arrays for ``start`` -- and never waits on anything. A bad request 
     start   [path NAME] [controller robust|state-feedback|pid] [speed M_S]
             [trajectory_start ARC_M]               pid only: the reference's arc position at t = 0
     stop                                           controlled stop (speed ramps to 0, then HOLD)
-    estop                                          0 V and firmware DISABLE, this cycle
-    reset                                          leave FAULT (-> DISABLED), clear firmware faults
+    estop                                          0 V and firmware DISABLE, this cycle; latches ESTOP
+    reset                                          leave FAULT or ESTOP (-> DISABLED), clear firmware faults
     hold                                           joint position hold (enables from DISABLED)
     disable                                        0 V and DISABLE (not an emergency)
     jog     joint 1..4 | axis x|y|z, velocity V    start or renew a jog lease

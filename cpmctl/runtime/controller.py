@@ -32,12 +32,12 @@ from cpmctl.config.runtime import RuntimeSections
 from cpmctl.control import layout as CL
 from cpmctl.errors import CommandError
 from cpmctl.runtime.commands import Command, CommandParser, PreparedRun
-from cpmctl.runtime.estimator import EST_NOT_NEWER, EST_OK, S_RAW, Estimator
-from cpmctl.runtime.firmware_session import FirmwareSession, fault_names
+from cpmctl.runtime.estimator import EST_OK, S_RAW, Estimator
+from cpmctl.runtime.firmware_session import FirmwareSession
 from cpmctl.runtime.jog import Jog
 from cpmctl.runtime.mode_actions import ModeActions
 from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode, ModeMachine
-from cpmctl.runtime.motion_check import MC_FOLLOWING, MC_OK, S_ARMED, S_PEAK, MotionCheck
+from cpmctl.runtime.motion_check import MC_OK, MC_STALL, S_ARMED, S_PEAK, MotionCheck
 from cpmctl.runtime.record import R_Y, new_record
 from cpmctl.runtime.record_fill import fill_record_k
 from cpmctl.runtime.servo import (
@@ -48,13 +48,11 @@ from cpmctl.runtime.servo import (
     joint_servo_k,
     pack_servo,
 )
-from cpmctl.runtime.supervisor import FaultCode, FaultRecord, Supervisor
-from firmware_protocol import DeviceState
+from cpmctl.runtime.supervisor import FaultRecord, Supervisor
 
 log = logging.getLogger("cpmctl.controller")
 
 JOG_LIMIT_MARGIN = 0.01  # rad: a jog stops this far inside the soft joint limits
-SINGULAR_FLAGS = CL.F_SINGULAR | CL.F_CENTRE | CL.F_AUTHORITY
 TAKEN_REPLY_WAIT = 0.1  # s: a command the loop took is answered within that cycle; this is the margin
 
 
@@ -75,6 +73,17 @@ class _Pending:
         self.reply: dict | None = None
         self.state = PENDING
         self.lock = threading.Lock()
+
+
+class CycleRead:
+    """The state record of one cycle's read (filled in place, never reallocated)."""
+
+    __slots__ = ("gap", "dt", "sample_ok")
+
+    def __init__(self) -> None:
+        self.gap = 0.0  # s since the previous cycle (> period: the loop itself was late)
+        self.dt = 0.0  # s, the gap bounded to [0, 10 periods]: the laws' time step
+        self.sample_ok = False  # a fresh encoder sample was accepted this cycle
 
 
 class Controller(ModeActions):
@@ -105,8 +114,7 @@ class Controller(ModeActions):
         self.q_ref = np.zeros(4)
         self.qd_ref = np.zeros(4)
         # the law of PATH / TRAJECTORY / STOPPING
-        self.run: PreparedRun | None = None
-        self.speed_ref = 0.0  # eta_2^2ref now [m/s] (ramps in STOPPING)
+        self.run: PreparedRun | None = None  # its holder keeps eta_2^2ref (ramps in STOPPING): holder.speed_ref
         self.stop_ramp_done_at = math.inf
         self.approach = None  # ApproachPhase while PATH / TRAJECTORY / STOPPING approach the path (.approach)
         self.last_approach: dict | None = None
@@ -135,6 +143,7 @@ class Controller(ModeActions):
         self.publish_every = max(1, int(round(rt.loop.rate_hz / 10)))
         self.cycles = 0
         self.now = 0.0
+        self.read = CycleRead()
         self._last_now: float | None = None
         self.timing = None  # LoopTiming of the real-time loop, if any
         self.last_lapse: dict | None = None
@@ -148,8 +157,7 @@ class Controller(ModeActions):
         first = self.fw.handshake(t.handshake_timeout if timeout is None else timeout, t.watchdog_timeout,
                                   self.period, **kw)
         code = self.est.update(first.seq, first.position, self.fw.sent_at[first.seq])
-        if code != EST_OK:
-            self._fault(FaultCode.ENCODER_IMPLAUSIBLE, f"first encoder sample: {self.est.describe_rejection()}", 0.0)
+        self._latch(self.sup.encoder(code, self.est, 0.0, "first encoder sample: "))
         self.snapshot = self.status()
 
     # --- commands ------------------------------------------------------------------------------
@@ -213,58 +221,50 @@ class Controller(ModeActions):
 
     # --- the cycle ----------------------------------------------------------------------------------
     def cycle(self, now: float) -> None:
-        """One control cycle at time ``now`` [s]."""
+        """One control cycle at time ``now`` [s]: read, commands, compute, write."""
+        self._read(now)
+        self._drain(now)  # commands from the socket
+        self._compute(now)
+        self._write(now)
+
+    def _read(self, now: float) -> None:
+        """This cycle's state record (:class:`CycleRead`): the frames that arrived, the estimate
+        from a fresh sample, and the supervisor's verdict on them."""
+        r = self.read
         last = self._last_now
-        gap = self.period if last is None else now - last  # > period: the loop itself was late
-        dt = min(max(gap, 0.0), 10.0 * self.period)
+        r.gap = self.period if last is None else now - last  # > period: the loop itself was late
+        r.dt = min(max(r.gap, 0.0), 10.0 * self.period)
         self._last_now = now
         self.now = now
         self.this_fault = 0
         fw = self.fw
-
-        # 1. receive
+        sup = self.sup
         fresh = fw.receive(now)
-        if fw.link_error:
-            self._fault(FaultCode.TRANSPORT, fw.link_error, now)
+        self._latch(sup.transport(fw.link_error, now))
         if fw.bus_error:
-            f = self.sup.bus_error(fw.bus_error, now)
-            if f:
-                self._fault(f.code, f.reason, now)
-
-        # 2. estimate
-        sample_ok = False
+            self._latch(sup.bus_error(fw.bus_error, now))
+        r.sample_ok = False
         if fresh is not None:
             code = self.est.update(fresh.seq, fresh.position, fw.sent_at[fresh.seq])
-            if code == EST_OK:
-                sample_ok = True
-            elif code != EST_NOT_NEWER:
-                self._fault(FaultCode.ENCODER_IMPLAUSIBLE, self.est.describe_rejection(), now)
-            ef = fresh.encoder_fault
-            if ef[0] or ef[1] or ef[2] or ef[3]:
-                axes = [n for n, b in zip(("waist", "shoulder", "elbow", "wrist"), ef, strict=True) if b]
-                self._fault(FaultCode.ENCODER_FAULT, f"firmware flags the encoder of {', '.join(axes)} invalid", now)
-        f = self.sup.sample(sample_ok, now, gap, self.drives_motors)
-        if f:
-            self._fault(f.code, f.reason, now)
+            r.sample_ok = code == EST_OK
+            self._latch(sup.encoder(code, self.est, now))
+            self._latch(sup.encoder_flags(fresh.encoder_fault, now))
+        self._latch(sup.sample(r.sample_ok, now, r.gap, self.drives_motors))
 
-        # 3. commands from the socket
-        self._drain(now)
-
-        # 4. supervise
+    def _compute(self, now: float) -> None:
+        """Supervise, then the law of the mode: ONE command, self.u [V]; then the joint-space checks."""
+        dt = self.read.dt
         self._supervise(now)
-
-        # 5. law of the mode, 6. saturate
         self._law(now, dt)
-
         if self.modes.mode in ACTIVE:
             self._check_motion(now, dt)
 
-        # 7. transmit
+    def _write(self, now: float) -> None:
+        """Send the command (queued DEVICE_CMDs first), record the cycle, publish the status."""
+        fw = self.fw
         fw.send_cycle(self.u, now)
-        if fw.link_error and self.modes.mode != Mode.FAULT:
-            self._fault(FaultCode.TRANSPORT, fw.link_error, now)
-
-        # 8. record, publish
+        if self.modes.mode != Mode.FAULT:
+            self._latch(self.sup.transport(fw.link_error, now))
         tm = self.timing
         fill_record_k(self.rec, now, self.cycles, fw.last_sent_seq, int(self.modes.mode), self.this_fault,
                       self.flags, fw.fw_faults, self.est.S[S_RAW : S_RAW + 4], self.est.q, self.est.qd, self.P,
@@ -278,39 +278,31 @@ class Controller(ModeActions):
         if self.cycles % self.publish_every == 0:
             self.snapshot = self.status()
 
+    def _latch(self, f: FaultRecord | None) -> None:
+        if f is not None:
+            self._fault(f)
+
     def _supervise(self, now: float) -> None:
         fw = self.fw
+        sup = self.sup
         mode = self.modes.mode
         tm = self.timing
         if tm is not None and tm.late_cycles and mode in ACTIVE:  # at 0 V a slow loop endangers nothing
-            f = self.sup.overrun(tm.late_cycles, self.rt.loop.max_consecutive_misses, now)
-            if f:
-                self._fault(f.code, f.reason, now)
+            self._latch(sup.overrun(tm.late_cycles, self.rt.loop.max_consecutive_misses, now))
         if now >= self.fw_grace_until:
-            if fw.fw_faults:
-                self._fault(FaultCode.FIRMWARE_FAULT,
-                            f"firmware reports faults: {', '.join(fault_names(fw.fw_faults))}", now)
-            elif fw.state == DeviceState.FAULT:
-                self._fault(FaultCode.FIRMWARE_FAULT, "firmware is in FAULT", now)
-        mode = self.modes.mode
-        if mode in ACTIVE:
-            if fw.state != DeviceState.ENABLED and now - self.enabled_at > self.rt.safety.enable_timeout:
-                st = fw.status
-                why = "" if st is None else f"; last command result {st.cmd_result.name}"
-                self._fault(FaultCode.FIRMWARE_STATE,
-                            f"firmware is {DeviceState(fw.state).name}, not ENABLED, "
-                            f"{now - self.enabled_at:.3f} s after ENABLE (so since {now - fw.state_since:.3f} s, "
-                            f"per its {fw.state_source or 'first report'}){why}", now)
+            self._latch(sup.firmware(fw.fw_faults, fw.state, now))
+        if self.modes.mode in ACTIVE:
+            f = sup.firmware_state(fw, self.enabled_at, now)
+            if f is not None:
+                self._fault(f)
             elif self.est.started:
-                f = self.sup.limits(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4], now)
-                if f:
-                    self._fault(f.code, f.reason, now)
+                self._latch(sup.limits(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4], now))
 
     def _law(self, now: float, dt: float) -> None:
         mode = self.modes.mode
         u = self.u
         self.flags = 0
-        if mode == Mode.DISABLED:
+        if mode == Mode.DISABLED or mode == Mode.ESTOP:
             u[:] = 0.0
             return
         if mode == Mode.FAULT:
@@ -352,23 +344,11 @@ class Controller(ModeActions):
                 return
         flags = holder.step(self.est.q, self.est.qd, dt)
         self.flags = flags
-        diag = holder.diag
         u[:] = holder.u
         if flags & CL.F_SATURATED:
             self._count_saturation()
-        if flags & CL.F_ZERO_OUTPUT:
-            names = ", ".join(CL.flag_names(flags & CL.F_ZERO_OUTPUT))
-            if flags & SINGULAR_FLAGS:
-                self._fault(FaultCode.SINGULARITY, f"the {run.controller} law reports {names} "
-                            f"(margin {diag[CL.D_MARGIN]:.3g})", now)
-            else:
-                self._fault(FaultCode.LAW_FAULT, f"the {run.controller} law gave no output: {names}", now)
-        else:
-            what = "J(q_ref)" if run.controller == "pid" else "beta"
-            f = self.sup.margin(diag[CL.D_MARGIN], what, now) or \
-                self.sup.deviation(diag[CL.D_DISTANCE], self.speed_ref, now)
-            if f:
-                self._fault(f.code, f.reason, now)
+        what = "J(q_ref)" if run.controller == "pid" else "beta"
+        self._latch(self.sup.law_output(flags, run.controller, what, holder.diag, holder.speed_ref, now))
         if self.modes.mode == Mode.FAULT and not self.fault_zeroed:
             self._servo(dt)  # a controlled-stop fault: hold from this very cycle
         elif self.modes.mode == Mode.FAULT:
@@ -394,17 +374,14 @@ class Controller(ModeActions):
             q_ref, qd_ref, has_ref = self.q_ref, self.qd_ref, False
         code = self.motion.check(self.est.q, self.est.qd, q_ref, qd_ref, has_ref, self.u, dt)
         if code != MC_OK:
-            self._fault(FaultCode.FOLLOWING_ERROR if code == MC_FOLLOWING else FaultCode.STALL,
-                        f"{mode.name}: {self.motion.describe(code)}", now)
+            self._fault(self.sup.motion(code == MC_STALL, f"{mode.name}: {self.motion.describe(code)}", now))
 
     def _ramp(self, holder, now: float, dt: float) -> None:
         """STOPPING: speed reference -> 0 at the configured deceleration, then HOLD when settled."""
-        v = self.speed_ref
+        v = holder.speed_ref
         step = self.rt.stop.deceleration * dt
         v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
-        self.speed_ref = v
-        idx = CL.PG_SPEED_REF if self.run.controller == "pid" else CL.G_SPEED_REF
-        holder.gains[idx] = v
+        holder.speed_ref = v
         if v == 0.0:
             if self.stop_ramp_done_at == math.inf:
                 self.stop_ramp_done_at = now
@@ -421,7 +398,7 @@ class Controller(ModeActions):
         if flags & SERVO_SATURATED:
             self._count_saturation()
         if flags & SERVO_NONFINITE:
-            self._fault(FaultCode.LAW_FAULT, "the joint servo produced a non-finite voltage", self.now)
+            self._fault(self.sup.servo_output(True, self.now))
             self.u[:] = 0.0
 
     def _count_saturation(self) -> None:
@@ -438,26 +415,32 @@ class Controller(ModeActions):
         mode = self.modes.mode
         return mode in ACTIVE or (mode == Mode.FAULT and not self.fault_zeroed)
 
+    @property
+    def speed_ref(self) -> float:
+        """eta_2^2ref now [m/s], as the run's law reads it (0 without a run)."""
+        return 0.0 if self.run is None else self.run.holder.speed_ref
+
     # --- status ------------------------------------------------------------------------------------
     def status(self) -> dict:
-        """The status object (the socket adds ``loop``). SI values plus the display fields in mm."""
-        diag = self.diag
+        """The status object (the socket adds ``loop``). SI values plus the display fields in mm.
+
+        It reads what the cycles recorded and computes nothing: the path figures are those of the
+        run's last law step (``path_figures``: "live" while a path mode runs it, "end of run" for
+        a run that ended, in FAULT too), the wrist position that of the last record."""
         run = self.run
         mode = self.modes.mode
-        on_path = mode in ON_PATH or (mode == Mode.FAULT and run is not None)
         shown = run if run is not None else self.last_run
-        if not on_path and shown is not None and self.est.started:
-            shown.holder.step(self.est.q, self.est.qd, 0.0)  # dt = 0: evaluate only (a finished run)
-            diag = shown.holder.diag
-            on_path = True
+        on_path = shown is not None
+        diag = shown.holder.diag if on_path else self.zero_diag
         return {
             "mode": mode.name,
             "since": round(self.modes.since, 6),
             "faults": [f.as_dict() for f in self.faults],
             "transversal_error_mm": float(diag[CL.D_DISTANCE]) * 1e3 if on_path else None,
             "speed_mm_s": float(diag[CL.D_ETA + 1]) * 1e3 if on_path else None,
-            "speed_ref_mm_s": self.speed_ref * 1e3 if on_path else None,
+            "speed_ref_mm_s": shown.holder.speed_ref * 1e3 if on_path else None,
             "path": None if shown is None else shown.path,
+            "path_figures": None if shown is None else "live" if mode in ON_PATH else "end of run",
             "phase": ("approach" if self.approach is not None else "follow") if mode in ON_PATH else None,
             "approach": None if self.approach is None else self.approach.describe(self.now),
             "last_approach": self.last_approach,

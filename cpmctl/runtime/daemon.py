@@ -219,7 +219,7 @@ class Daemon:
                                  else "control socket dead")
             ctl.cycle(now)
             tm.spin_ns = self.loop.spin_ns if ctl.drives_motors else self._idle_spin_ns  # next wait
-            if self._phase == 1 and (ctl.modes.mode in (Mode.HOLD, Mode.DISABLED, Mode.FAULT)
+            if self._phase == 1 and (ctl.modes.mode in (Mode.HOLD, Mode.DISABLED, Mode.FAULT, Mode.ESTOP)
                                      or now >= self._phase_until):
                 ctl.shutdown_output(f"{self.stop_why}: shutting down", now)
                 self._phase = 2

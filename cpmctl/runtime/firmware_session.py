@@ -77,17 +77,14 @@ class FirmwareSession:
         self._pending_cmds: list[CommandCode] = []
         # what the firmware told us
         self.status: Status | None = None
-        self.status_time = -1.0
         self.state = DeviceState.DISABLED  # from the newest encoder cycle or STATUS
         self.state_since = 0.0  # when it last changed [s]
         self.state_source = ""  # which message told us
         self.fw_faults = 0
         self.version: VersionAnswer | None = None
-        self.last_cycle: EncoderCycle | None = None
         # errors seen this cycle (the controller turns them into faults)
         self.bus_error: str | None = None
         self.link_error: str | None = None
-        self.other_messages = 0
 
     # --- receive ------------------------------------------------------------------------------
     def receive(self, now: float) -> EncoderCycle | None:
@@ -123,22 +120,23 @@ class FirmwareSession:
                         self.state, self.state_since, self.state_source = cyc.state, now, "encoder frames"
             elif t is Status:
                 self.status = msg
-                self.status_time = now
                 self.fw_faults = int(msg.faults)
                 if msg.state != self.state:
                     self.state, self.state_since, self.state_source = msg.state, now, "STATUS"
             elif t is VersionAnswer:
                 self.version = msg
-            else:
-                self.other_messages += 1
-        if fresh is not None:
-            self.last_cycle = fresh
         return fresh
 
     # --- send ---------------------------------------------------------------------------------
     def command(self, code: CommandCode) -> None:
         """Queue a DEVICE_CMD for this cycle's transmission (before the voltage command)."""
         self._pending_cmds.append(code)
+
+    def clear_faults(self) -> None:
+        """Queue CLEAR_FAULT and start a fresh encoder-cycle assembly (after a reset). The fault
+        bits stay what the firmware last said until its answering STATUS (SPEC 6) says otherwise."""
+        self.assembler.reset()
+        self.command(CommandCode.CLEAR_FAULT)
 
     def send_cycle(self, u, now: float | None = None) -> None:
         """Send pending DEVICE_CMDs, then VOLTAGE_CMD(seq, u) [V], and a heartbeat when due.

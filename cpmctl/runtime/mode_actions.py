@@ -27,9 +27,9 @@ from cpmctl.control.layout import F_ZERO_OUTPUT, PS_ARC_REF, PS_REF_STARTED
 from cpmctl.runtime.approach import FAILED, HAND_OVER, ApproachPhase, approach_target
 from cpmctl.runtime.commands import Command, PreparedRun
 from cpmctl.runtime.estimator import S_RAW
-from cpmctl.runtime.modes import ACTIVE, ON_PATH, Mode
+from cpmctl.runtime.modes import ACTIVE, LATCHED, ON_PATH, Mode
 from cpmctl.runtime.servo import H_KD, bumpless_integral_k
-from cpmctl.runtime.supervisor import FaultCode, FaultRecord
+from cpmctl.runtime.supervisor import FaultRecord
 from firmware_protocol import CommandCode
 
 MAX_FAULTS_KEPT = 8  # faults listed while FAULT latches (the first one is the cause)
@@ -40,29 +40,31 @@ class ModeActions:
     """Command application and fault latching (mixed into Controller)."""
 
     def apply(self, cmd: Command, now: float) -> dict:
-        """Apply one validated command; the reply says whether it was accepted."""
+        """Apply one validated command; the reply says whether it was accepted. Which mode a
+        command may lead to is the table's (:data:`.modes.ALLOWED`, via ``self.modes.can``)."""
         mode = self.modes.mode
         name = cmd.name
         if name == "estop":
             self.estop("estop command", now)
             return self._ok()
+        if name == "reset":
+            if mode not in LATCHED:
+                return self._refuse(f"reset: nothing to reset (mode {mode.name})") if not self.fw.fw_faults \
+                    else self._clear_firmware(now)
+            return self._reset(now)
+        if mode in LATCHED:
+            return self._refuse(f"{name}: in {mode.name} ({self._latch_line()}); reset first")
         if name == "disable":
-            if mode == Mode.FAULT:
-                return self._refuse("disable: in FAULT; use reset")
             if mode != Mode.DISABLED:
                 self._go(Mode.DISABLED, "disable command", now)
                 self._zero_and_disable()
             return self._ok()
-        if name == "reset":
-            if mode != Mode.FAULT:
-                return self._refuse(f"reset: nothing to reset (mode {mode.name})") if not self.fw.fw_faults \
-                    else self._clear_firmware(now)
-            return self._reset(now)
-        if mode == Mode.FAULT:
-            return self._refuse(f"{name}: in FAULT ({self._fault_line()}); reset first")
-        if name in ("hold", "start", "jog") and mode == Mode.DISABLED and self.sup.not_ready and not cmd.jog_stop:
-            return self._refuse(f"{name}: not ready: {self.sup.not_ready}; refused until the encoder "
-                                "data is fresh again (check the firmware link)")
+        if name in ("hold", "start", "jog") and mode == Mode.DISABLED and not cmd.jog_stop:
+            if self.sup.not_ready:
+                return self._refuse(f"{name}: not ready: {self.sup.not_ready}; refused until the encoder "
+                                    "data is fresh again (check the firmware link)")
+            if not self.est.started:  # after a reset, until the next sample: q is unknown, not 0
+                return self._refuse(f"{name}: no encoder sample since the reset yet; try again")
         if name == "hold":
             if mode == Mode.HOLD:
                 return self._ok()
@@ -74,21 +76,21 @@ class ModeActions:
                          f"{self.approach.stop_time:.2f} s", now)
                 return self._ok()
             if mode in (Mode.PATH, Mode.TRAJECTORY):
-                self._go(Mode.STOPPING, f"stop command: ramping {self.speed_ref * 1e3:.0f} mm/s to 0 at "
+                self._go(Mode.STOPPING, f"stop command: ramping {self.run.holder.speed_ref * 1e3:.0f} mm/s to 0 at "
                          f"{self.rt.stop.deceleration:g} m/s^2", now)
                 return self._ok()
             if mode == Mode.JOG:
                 self._enter_hold("stop command (jog)", now, from_ref=True)
                 return self._ok()
-            if mode in (Mode.STOPPING, Mode.HOLD, Mode.DISABLED):
-                return self._ok()
+            return self._ok()  # STOPPING, HOLD, DISABLED: stopping or at rest already
         if name == "start":
-            if mode not in (Mode.DISABLED, Mode.HOLD):
+            new = self._run_mode(cmd.run)
+            if not self.modes.can(new):
                 return self._refuse(f"start: refused in {mode.name}; stop first")
             outside = self.sup.outside(self.est.q)
             if outside:
                 return self._refuse(f"start: {outside}; jog it back inside first")
-            return self._start(cmd.run, now)
+            return self._start(cmd.run, new, now)
         if name == "jog":
             return self._jog(cmd, now)
         return self._refuse(f"{name}: not allowed in {mode.name}")
@@ -137,9 +139,12 @@ class ModeActions:
         elif previous not in (Mode.HOLD, Mode.JOG):
             self.servo_state[:] = 0.0
 
-    def _start(self, run: PreparedRun | None, now: float) -> dict:
-        assert run is not None
-        new = Mode.TRAJECTORY if run.controller == "pid" else Mode.PATH
+    @staticmethod
+    def _run_mode(run: PreparedRun) -> Mode:
+        """The mode a run's law runs in."""
+        return Mode.TRAJECTORY if run.controller == "pid" else Mode.PATH
+
+    def _start(self, run: PreparedRun, new: Mode, now: float) -> dict:
         approach = None
         holder = run.holder
         # a PID trajectory told where to start (PidTracker.start_at) must start there
@@ -159,13 +164,12 @@ class ModeActions:
                     return self._refuse(f"start: cannot approach {run.path}: at {where} the {outside}")
                 approach.arc0 = arc0
         self.run = run
-        self.speed_ref = run.speed
         self.stop_ramp_done_at = math.inf
         self.sup.start_path(now)
         self.diag = run.holder.diag
         how = "" if approach is None else (
             f", approaching from {approach.start_distance * 1e3:.0f} mm in {approach.duration:.2f} s first")
-        self._go(new, f"start: {run.controller} on {run.path} at {run.speed * 1e3:.0f} mm/s{how}", now)
+        self._go(new, f"start: {run.controller} on {run.path} at {holder.speed_ref * 1e3:.0f} mm/s{how}", now)
         if approach is not None:
             if self.modes.last.old == Mode.DISABLED:
                 self.servo_state[:] = 0.0  # (from HOLD the servo keeps its integral: bumpless)
@@ -190,7 +194,7 @@ class ModeActions:
         if stopping and ap.rate == 0.0:
             self._enter_hold("controlled stop during the approach done", now, from_ref=True)
         elif result == FAILED:
-            self._fault(FaultCode.APPROACH_TIMEOUT, ap.failure(), now)  # a controlled stop: the servo holds
+            self._fault(self.sup.approach_failed(ap.failure(), now))  # a controlled stop: the servo holds
         elif result == HAND_OVER and not stopping:
             self._hand_over(now)
 
@@ -221,7 +225,7 @@ class ModeActions:
             else:
                 self.jog.begin(kind, index, velocity, now)
             return self._ok()
-        if mode not in (Mode.DISABLED, Mode.HOLD):
+        if not self.modes.can(Mode.JOG):
             return self._refuse(f"jog: refused in {mode.name}; stop first")
         if mode == Mode.DISABLED:
             self.q_ref[:] = self.est.q
@@ -232,14 +236,18 @@ class ModeActions:
         return self._ok()
 
     def estop(self, reason: str, now: float) -> None:
-        """0 V and firmware DISABLE in this cycle."""
-        if self.modes.mode not in (Mode.DISABLED, Mode.FAULT):
-            self._go(Mode.DISABLED, reason, now)
+        """0 V and firmware DISABLE in this cycle; latched (ESTOP) until ``reset``. In FAULT the
+        fault stays latched and a controlled stop's hold ends now."""
+        if self.modes.mode not in LATCHED:
+            self._go(Mode.ESTOP, reason, now)
         self._zero_and_disable()
+        self.fault_zeroed = True
 
     def shutdown_output(self, reason: str, now: float) -> None:
         """0 V and DISABLE for good (daemon exit), also ending a controlled-stop fault's hold."""
-        self.estop(reason, now)
+        if self.modes.mode not in LATCHED and self.modes.mode != Mode.DISABLED:
+            self._go(Mode.DISABLED, reason, now)
+        self._zero_and_disable()
         self.fault_zeroed = True
 
     def _zero_and_disable(self) -> None:
@@ -251,7 +259,6 @@ class ModeActions:
         self.faults.clear()
         self.sup.reset()
         self.est.reset()
-        self.fw.assembler.reset()
         self.fault_zero_at = math.inf
         self.fault_zeroed = True
         self.run = None
@@ -259,15 +266,15 @@ class ModeActions:
         return self._clear_firmware(now)
 
     def _clear_firmware(self, now: float) -> dict:
-        self.fw.command(CommandCode.CLEAR_FAULT)
-        self.fw.fw_faults = 0
+        self.fw.clear_faults()
         self.fw_grace_until = now + self.rt.safety.enable_timeout
         return self._ok()
 
-    def _fault(self, code: FaultCode, reason: str, now: float) -> None:
+    def _fault(self, rec: FaultRecord) -> None:
+        """Latch the supervisor's finding ``rec`` (a code already listed is not added again)."""
+        code, reason, now = rec.code, rec.reason, rec.time
         if any(f.code == code for f in self.faults):
             return
-        rec = FaultRecord(code, reason, now)
         if len(self.faults) < MAX_FAULTS_KEPT:
             self.faults.append(rec)
         self.fault_count += 1
@@ -289,5 +296,8 @@ class ModeActions:
         if self.recorder is not None:
             self.recorder.trigger(reason, code.name.lower(), extra={"faults": [f.as_dict() for f in self.faults]})
 
-    def _fault_line(self) -> str:
+    def _latch_line(self) -> str:
+        """What latched: the first faults, or the estop's reason."""
+        if self.modes.mode == Mode.ESTOP:
+            return f"{self.modes.last.reason} at {self.modes.since:.3f} s"
         return "; ".join(f"{f.code.name}: {f.reason}" for f in self.faults[:2]) or "no fault recorded"

@@ -1,6 +1,6 @@
 """THE operating modes of the controller and the one table of allowed transitions.
 
-    DISABLED    0 V, firmware DISABLED. Power-up mode, and where estop and reset lead.
+    DISABLED    0 V, firmware DISABLED. Power-up mode, and where disable and reset lead.
     HOLD        joint position hold (joint servo on a fixed reference).
     JOG         joint or Cartesian jog under a lease; lapses to HOLD.
     PATH        path following: robust TFL (27) or plain state feedback, chosen per start.
@@ -8,6 +8,8 @@
     STOPPING    controlled stop: the path speed reference ramps to 0, then HOLD.
     FAULT       latched until ``reset``; 0 V and DISABLE (after a short controlled hold for the
                 faults whose sensors and actuators are still trustworthy, see supervisor.py).
+    ESTOP       the operator's emergency stop: 0 V and DISABLE in the cycle it arrives, latched
+                until ``reset`` like a fault (it is not one: no fault code, no flight-recorder dump).
 
 Every transition goes through :meth:`ModeMachine.transition`, which checks the table, logs the
 reason and keeps a short history for ``status``.
@@ -33,24 +35,30 @@ class Mode(IntEnum):
     TRAJECTORY = 4
     STOPPING = 5
     FAULT = 6
+    ESTOP = 7
 
 
 # from -> the modes it may go to. FAULT is reachable from everywhere except itself (it latches;
-# a second fault is added to the list, not a transition); only reset leaves FAULT.
+# a second fault is added to the list, not a transition); ESTOP from everywhere except FAULT and
+# itself (an estop in FAULT zeroes the output and FAULT stays latched). Only reset leaves FAULT
+# and ESTOP; a fault found while estopped (the firmware's fault bits) latches FAULT on top.
 ALLOWED: dict[Mode, frozenset[Mode]] = {
-    Mode.DISABLED: frozenset({Mode.HOLD, Mode.JOG, Mode.PATH, Mode.TRAJECTORY, Mode.FAULT}),
-    Mode.HOLD: frozenset({Mode.DISABLED, Mode.JOG, Mode.PATH, Mode.TRAJECTORY, Mode.FAULT}),
-    Mode.JOG: frozenset({Mode.DISABLED, Mode.HOLD, Mode.FAULT}),
-    Mode.PATH: frozenset({Mode.DISABLED, Mode.HOLD, Mode.STOPPING, Mode.FAULT}),
-    Mode.TRAJECTORY: frozenset({Mode.DISABLED, Mode.HOLD, Mode.STOPPING, Mode.FAULT}),
-    Mode.STOPPING: frozenset({Mode.DISABLED, Mode.HOLD, Mode.FAULT}),
+    Mode.DISABLED: frozenset({Mode.HOLD, Mode.JOG, Mode.PATH, Mode.TRAJECTORY, Mode.FAULT, Mode.ESTOP}),
+    Mode.HOLD: frozenset({Mode.DISABLED, Mode.JOG, Mode.PATH, Mode.TRAJECTORY, Mode.FAULT, Mode.ESTOP}),
+    Mode.JOG: frozenset({Mode.DISABLED, Mode.HOLD, Mode.FAULT, Mode.ESTOP}),
+    Mode.PATH: frozenset({Mode.DISABLED, Mode.HOLD, Mode.STOPPING, Mode.FAULT, Mode.ESTOP}),
+    Mode.TRAJECTORY: frozenset({Mode.DISABLED, Mode.HOLD, Mode.STOPPING, Mode.FAULT, Mode.ESTOP}),
+    Mode.STOPPING: frozenset({Mode.DISABLED, Mode.HOLD, Mode.FAULT, Mode.ESTOP}),
     Mode.FAULT: frozenset({Mode.DISABLED}),
+    Mode.ESTOP: frozenset({Mode.DISABLED, Mode.FAULT}),
 }
 
 # Modes in which the firmware is enabled and voltages are applied.
 ACTIVE = frozenset({Mode.HOLD, Mode.JOG, Mode.PATH, Mode.TRAJECTORY, Mode.STOPPING})
 # Modes that follow a path (the path-deviation and singularity checks apply).
 ON_PATH = frozenset({Mode.PATH, Mode.TRAJECTORY, Mode.STOPPING})
+# Modes that latch: every command but estop and reset is refused until ``reset``.
+LATCHED = frozenset({Mode.FAULT, Mode.ESTOP})
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,7 +96,7 @@ class ModeMachine:
         self.count += 1
         if new == Mode.FAULT:
             level = logging.ERROR  # journald priority 3
-        elif new == Mode.DISABLED and tr.old in ACTIVE:
+        elif new == Mode.ESTOP or (new == Mode.DISABLED and tr.old in ACTIVE):
             level = logging.WARNING
         else:
             level = logging.INFO

@@ -17,6 +17,11 @@ generous during the initial approach from off the path: it arms only once the er
 below ``deviation_arm_fraction`` of the bound (so the overshoot of the approach does not trip it),
 and ``approach_timeout`` bounds how long that may take.
 
+The controller reads its inputs, computes and writes; it raises no fault itself: every
+:class:`FaultRecord` comes from a method here, fed with what the cycle read (link and bus errors,
+the estimator's verdict, the firmware's bits and state) and what the laws returned (flags, margin,
+transversal error, the joint-space findings of :mod:`.motion_check`, the approach's failure).
+
 Output saturation is not a fault; the controller counts it. Stale encoder data is judged by its
 age in time and is a fault only while a mode drives the motors; while DISABLED it is a not-ready
 condition (:attr:`Supervisor.not_ready`). docs/fault-policy.md gives every code's bound and default.
@@ -31,9 +36,14 @@ from enum import IntEnum
 import numpy as np
 
 from cpmctl.config.runtime import SafetyConfig
+from cpmctl.control import layout as CL
 from cpmctl.model.layout import ACT_DMAX, ACT_DMIN, act_index
+from cpmctl.runtime.estimator import EST_NOT_NEWER, EST_OK
+from cpmctl.runtime.firmware_session import fault_names
+from firmware_protocol import DeviceState
 
 JOINT_NAMES = ("waist", "shoulder", "elbow", "wrist")
+SINGULAR_FLAGS = CL.F_SINGULAR | CL.F_CENTRE | CL.F_AUTHORITY  # a zero output for lack of authority
 ACTUATOR_NAMES = ("shoulder", "elbow", "wrist")
 LIMIT_ALLOWANCE = 0.01  # rad: how much further out than at entry a joint may go in HOLD / JOG
 STROKE_ALLOWANCE = 0.0005  # m: the same for an actuator extension
@@ -259,6 +269,76 @@ class Supervisor:
             return FaultRecord(FaultCode.LOOP_OVERRUN,
                                f"{late_cycles} consecutive control cycles missed their deadline (limit {limit})", now)
         return None
+
+    # --- what the cycle read ------------------------------------------------------------------
+    @staticmethod
+    def transport(link_error: str | None, now: float) -> FaultRecord | None:
+        """The link failed (I/O error, device gone): ``link_error`` names how."""
+        return FaultRecord(FaultCode.TRANSPORT, link_error, now) if link_error else None
+
+    @staticmethod
+    def encoder(code: int, est, now: float, what: str = "") -> FaultRecord | None:
+        """The estimator's verdict on a sample (EST_*; a repeated sequence number is no fault)."""
+        if code == EST_OK or code == EST_NOT_NEWER:
+            return None
+        return FaultRecord(FaultCode.ENCODER_IMPLAUSIBLE, what + est.describe_rejection(), now)
+
+    @staticmethod
+    def encoder_flags(flags, now: float) -> FaultRecord | None:
+        """The firmware's per-axis encoder-invalid flags of a fresh encoder cycle."""
+        if not (flags[0] or flags[1] or flags[2] or flags[3]):
+            return None
+        axes = ", ".join(n for n, b in zip(JOINT_NAMES, flags, strict=True) if b)
+        return FaultRecord(FaultCode.ENCODER_FAULT, f"firmware flags the encoder of {axes} invalid", now)
+
+    @staticmethod
+    def firmware(fw_faults: int, state: int, now: float) -> FaultRecord | None:
+        """The firmware's latched fault bits, or its FAULT state."""
+        if fw_faults:
+            return FaultRecord(FaultCode.FIRMWARE_FAULT,
+                               f"firmware reports faults: {', '.join(fault_names(fw_faults))}", now)
+        if state == DeviceState.FAULT:
+            return FaultRecord(FaultCode.FIRMWARE_FAULT, "firmware is in FAULT", now)
+        return None
+
+    def firmware_state(self, fw, enabled_at: float, now: float) -> FaultRecord | None:
+        """A driving mode: the firmware must be ENABLED within ``safety.enable_timeout`` of ENABLE."""
+        if fw.state == DeviceState.ENABLED or not now - enabled_at > self.cfg.enable_timeout:
+            return None
+        st = fw.status
+        why = "" if st is None else f"; last command result {st.cmd_result.name}"
+        return FaultRecord(FaultCode.FIRMWARE_STATE,
+                           f"firmware is {DeviceState(fw.state).name}, not ENABLED, "
+                           f"{now - enabled_at:.3f} s after ENABLE (so since {now - fw.state_since:.3f} s, "
+                           f"per its {fw.state_source or 'first report'}){why}", now)
+
+    # --- what the laws returned ----------------------------------------------------------------
+    def law_output(self, flags: int, law: str, what: str, diag, speed_ref: float, now: float) -> FaultRecord | None:
+        """A path law's cycle: no output (SINGULARITY or LAW_FAULT), else its margin on ``what``
+        (beta, or J(q_ref) for the PID) and the transversal error against the deviation bound."""
+        if flags & CL.F_ZERO_OUTPUT:
+            names = ", ".join(CL.flag_names(flags & CL.F_ZERO_OUTPUT))
+            if flags & SINGULAR_FLAGS:
+                return FaultRecord(FaultCode.SINGULARITY, f"the {law} law reports {names} "
+                                   f"(margin {diag[CL.D_MARGIN]:.3g})", now)
+            return FaultRecord(FaultCode.LAW_FAULT, f"the {law} law gave no output: {names}", now)
+        return self.margin(diag[CL.D_MARGIN], what, now) or self.deviation(diag[CL.D_DISTANCE], speed_ref, now)
+
+    @staticmethod
+    def servo_output(nonfinite: bool, now: float) -> FaultRecord | None:
+        """The joint servo's voltage is not finite."""
+        return FaultRecord(FaultCode.LAW_FAULT, "the joint servo produced a non-finite voltage", now) \
+            if nonfinite else None
+
+    @staticmethod
+    def motion(stalled: bool, detail: str, now: float) -> FaultRecord:
+        """A finding of :mod:`.motion_check`: a joint stalls, or lags its reference."""
+        return FaultRecord(FaultCode.STALL if stalled else FaultCode.FOLLOWING_ERROR, detail, now)
+
+    @staticmethod
+    def approach_failed(detail: str, now: float) -> FaultRecord:
+        """The approach move did not reach the path in time (:mod:`.approach`)."""
+        return FaultRecord(FaultCode.APPROACH_TIMEOUT, detail, now)
 
     def reset(self) -> None:
         """After ``reset``: the latched checks start afresh. The encoder data's age is a fact about
