@@ -14,7 +14,6 @@ python-can do.
      |    +-- TransportTimeout(TransportError, TimeoutError)
      |    +-- BusError(TransportError)  CAN error frames, error-passive, bus-off, ENOBUFS
      +-- CommandError(ValueError)       a bad control-socket or CLI command
-     +-- RuntimeFault(RuntimeError)     the controller latched a fault
 
 The wire protocol's own errors live in :mod:`firmware_protocol.errors` (that package must not
 depend on cpmctl); they are not CpmError subclasses but the CLI treats them alike.
@@ -67,7 +66,3 @@ class BusError(TransportError):
 
 class CommandError(CpmError, ValueError):
     """A command from the CLI or the control socket is malformed or not allowed now."""
-
-
-class RuntimeFault(CpmError, RuntimeError):
-    """The controller is in FAULT."""

@@ -67,6 +67,7 @@ def test_over_slcan_estop_gives_zero_volts(rig):
 
 
 def test_over_slcan_sigterm_exits_0(rig):
+    assert cli("--socket", rig["sock"], "reset").returncode == 0  # the estop above latched (issue 10)
     assert cli("--socket", rig["sock"], "hold").returncode == 0
     d = rig["daemon"]
     assert terminate(d, signal.SIGTERM) == 0, log_of(d)[-2000:]

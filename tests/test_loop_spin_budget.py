@@ -91,7 +91,9 @@ def test_the_controller_drives_the_motors_only_in_active_modes_and_a_holding_fau
     assert ctl.modes.mode == Mode.HOLD and ctl.drives_motors
     assert ctl.request({"cmd": "estop"})["ok"]
     run(ctl, fw, 1)
-    assert ctl.modes.mode == Mode.DISABLED and not ctl.drives_motors
+    assert ctl.modes.mode == Mode.ESTOP and not ctl.drives_motors  # latched until reset (issue 10)
+    assert ctl.request({"cmd": "reset"})["ok"]
+    run(ctl, fw, 1)
     assert ctl.request({"cmd": "hold"})["ok"]
     run(ctl, fw, 3)
     fw.silent = True  # the cable is cut while holding: ENCODER_STALE, an immediate fault, 0 V at once

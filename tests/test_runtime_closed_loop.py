@@ -118,7 +118,7 @@ def test_estop_is_zero_volts_at_the_plant_in_the_next_plant_cycle(rig):
     assert np.any(np.abs(emu.applied_voltage) > 0.1)
     ctl.request({"cmd": "estop"})
     run(ctl.period * 2)
-    assert ctl.modes.mode == Mode.DISABLED
+    assert ctl.modes.mode == Mode.ESTOP
     np.testing.assert_array_equal(emu.applied_voltage, 0.0)
     assert emu.status()["state"] == "DISABLED"
 

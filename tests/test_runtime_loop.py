@@ -63,7 +63,7 @@ def test_an_overrun_skips_to_the_next_future_deadline_and_counts_the_misses():
     seen = []
 
     def body(tm):
-        seen.append((tm.deadline_ns, tm.consecutive_misses))
+        seen.append((tm.deadline_ns, tm.late_cycles))
         if tm.cycle == 5:
             clock.t += int(2.5 * T)  # runs through 2 later deadlines
         return tm.cycle < 9
@@ -73,19 +73,19 @@ def test_an_overrun_skips_to_the_next_future_deadline_and_counts_the_misses():
     # cycles 0..5 on deadlines 1..6; deadlines 7 and 8 are skipped; cycle 6 serves deadline 9
     assert deadlines[:6] == [start + k * T for k in range(1, 7)]
     assert deadlines[6] == start + 9 * T
-    assert [m for _, m in seen][6] == 2  # the next cycle sees two consecutive misses
+    assert [m for _, m in seen][6] == 1  # the next cycle sees one late cycle (two periods, counted once)
     assert [m for _, m in seen][7] == 0  # an on-time cycle resets the count
     assert loop.timing.missed == 2
     assert loop.stats.missed_cycles == 2 and loop.stats.overruns == 1
 
 
-def test_consecutive_misses_accumulate_over_successive_overruns():
+def test_late_cycles_accumulate_over_successive_overruns():
     clock = FakeClock()
     loop = make(clock)
     seen = []
 
     def body(tm):
-        seen.append(tm.consecutive_misses)
+        seen.append(tm.late_cycles)
         if 3 <= tm.cycle <= 5:
             clock.t += int(1.5 * T)  # each overruns one deadline
         return tm.cycle < 8
@@ -104,7 +104,7 @@ def test_a_late_wakeup_serves_the_latest_deadline():
     seen = []
 
     def body(tm):
-        seen.append((tm.deadline_ns, tm.period_error_ns, tm.consecutive_misses))
+        seen.append((tm.deadline_ns, tm.period_error_ns, tm.missed))
         return tm.cycle < 6
 
     loop.run(body, start_ns=start)

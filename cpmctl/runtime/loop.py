@@ -12,8 +12,7 @@ with the full ``spin_us`` budget and under ``stats.sleeping`` otherwise, besides
 
 Overrun policy: a cycle that ends after the next deadline, or a wake-up later than a whole
 period, skips ahead to the next deadline still in the future; the deadlines skipped are counted
-as missed cycles. ``timing.consecutive_misses`` counts the missed periods since the last cycle
-that finished on time; ``timing.late_cycles`` counts the consecutive cycles that missed a
+as missed cycles (``timing.missed``). ``timing.late_cycles`` counts the consecutive cycles that missed a
 deadline, each ONCE however many periods it skipped (one long host stall is one late cycle, not
 N overruns); the controller FAULTs when ``late_cycles`` reaches ``loop.max_consecutive_misses``.
 
@@ -37,7 +36,7 @@ class LoopTiming:
     """What the loop knows about the cycle being run (updated in place, never reallocated)."""
 
     __slots__ = ("cycle", "deadline_ns", "wake_ns", "period_error_ns", "last_exec_ns",
-                 "consecutive_misses", "late_cycles", "missed", "spin_ns")
+                 "late_cycles", "missed", "spin_ns")
 
     def __init__(self, spin_ns: int = 0) -> None:
         self.cycle = 0  # cycles run so far (this one excluded)
@@ -45,7 +44,6 @@ class LoopTiming:
         self.wake_ns = 0  # when it woke up
         self.period_error_ns = 0  # wake - deadline, >= 0 except for a clock that steps back
         self.last_exec_ns = 0  # execution time of the previous cycle
-        self.consecutive_misses = 0
         self.late_cycles = 0  # consecutive cycles that missed a deadline (each once)
         self.missed = 0  # missed cycles in total
         self.spin_ns = spin_ns  # spin budget of the NEXT wait [ns]; the body may change it
@@ -132,13 +130,10 @@ class FixedRateLoop:
                 deadline += skipped * T
                 self._missed(skipped)
                 was_late = True
-            elif late < T:
-                tm.consecutive_misses = 0
             tm.late_cycles = tm.late_cycles + 1 if was_late else 0
             if not keep:
                 self._running = False
 
     def _missed(self, n: int) -> None:
-        self.timing.consecutive_misses += n
         self.timing.missed += n
         self.stats.add_missed(n)

@@ -118,6 +118,21 @@ class LatencyStats:
         """Add one sample [ns] (from ``time.monotonic_ns()`` differences)."""
         self.add_us(ns * 1e-3)
 
+    @classmethod
+    def merged(cls, name: str, parts) -> LatencyStats:
+        """A new accumulator holding every sample of ``parts`` (exact: the bins are the same)."""
+        m = cls(name)
+        coarse = m._coarse
+        for p in parts:
+            m._counts += p._counts
+            for i, c in enumerate(p._coarse):
+                coarse[i] += c
+            m.count += p.count
+            m.sum_us += p.sum_us
+            m.min_us = min(m.min_us, p.min_us)
+            m.max_us = max(m.max_us, p.max_us)
+        return m
+
     def histogram(self) -> np.ndarray:
         """A copy of the fine histogram (N_BINS counts; bin i covers up to UPPER_EDGES_US[i])."""
         return self._counts.copy()
@@ -179,17 +194,18 @@ class LoopStats:
     """Statistics of the fixed-rate loop: period error, execution time, missed cycles.
 
     The loop calls :meth:`add_cycle` once per executed cycle and :meth:`add_missed` for the
-    periods it skipped; the status thread calls :meth:`status`.
+    periods it skipped; the status thread calls :meth:`status`. A cycle's samples go into the
+    accumulators of its kind of wait only (``spinning`` or ``sleeping``: 3 samples per cycle); the
+    totals (:attr:`period_error`, :attr:`exec_time`, :attr:`exec_cpu`) are their exact merge,
+    built when read (by the status thread, never the loop).
     """
 
     def __init__(self, rate_hz: float):
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         self.rate_hz = float(rate_hz)
-        self.period_error = LatencyStats("period_error")
-        self.exec_time = LatencyStats("exec_time")
-        # the same figures per kind of wait: the full spin budget, or less (see runtime/loop.py)
-        self.exec_cpu = LatencyStats("exec_cpu")  # the thread's CPU time of the cycle
+        # per kind of wait: the full spin budget, or less (see runtime/loop.py); exec_cpu is the
+        # thread's CPU time of the cycle
         self.spinning = (LatencyStats("period_error_spinning"), LatencyStats("exec_time_spinning"),
                          LatencyStats("exec_cpu_spinning"))
         self.sleeping = (LatencyStats("period_error_sleeping"), LatencyStats("exec_time_sleeping"),
@@ -203,14 +219,26 @@ class LoopStats:
         it was waited for with the loop's full spin budget (else it mostly slept); ``cpu_ns``:
         the CPU time the thread spent on it, if measured."""
         self.cycles += 1
-        self.period_error.add_ns(period_error_ns)
-        self.exec_time.add_ns(exec_ns)
         pe, ex, cpu = self.spinning if spun else self.sleeping
         pe.add_ns(period_error_ns)
         ex.add_ns(exec_ns)
         if cpu_ns is not None:
-            self.exec_cpu.add_ns(cpu_ns)
             cpu.add_ns(cpu_ns)
+
+    @property
+    def period_error(self) -> LatencyStats:
+        """Wake-up minus deadline of every cycle (a merge: read it from the status thread)."""
+        return LatencyStats.merged("period_error", (self.spinning[0], self.sleeping[0]))
+
+    @property
+    def exec_time(self) -> LatencyStats:
+        """Execution time of every cycle, wall clock."""
+        return LatencyStats.merged("exec_time", (self.spinning[1], self.sleeping[1]))
+
+    @property
+    def exec_cpu(self) -> LatencyStats:
+        """The thread's CPU time of every cycle that measured it."""
+        return LatencyStats.merged("exec_cpu", (self.spinning[2], self.sleeping[2]))
 
     def add_missed(self, n: int) -> None:
         """``n`` periods skipped by the overrun policy (one overrun event)."""
@@ -219,7 +247,7 @@ class LoopStats:
             self.overruns += 1
 
     def reset(self) -> None:
-        for acc in (self.period_error, self.exec_time, self.exec_cpu, *self.spinning, *self.sleeping):
+        for acc in (*self.spinning, *self.sleeping):
             acc.reset()
         self.cycles = self.missed_cycles = self.overruns = 0
 
