@@ -39,8 +39,8 @@ class _KernelController:
 
     @property
     def speed_ref(self) -> float:
-        """eta_2^2ref now [m/s]: held once, in the packed gains the kernel reads."""
-        return float(self.gains[self._speed_index])
+        """eta_2^2ref now [m/s]: held once, in the packed gains the kernel reads (what STOPPING ramps)."""
+        return float(self.gains[self._speed_index])  # a Python float: numpy scalar arithmetic is slower
 
     @speed_ref.setter
     def speed_ref(self, v: float) -> None:

@@ -97,6 +97,8 @@ class Controller(ModeActions):
         self.period = rt.loop.period
         self.modes = ModeMachine()
         self.est = Estimator(self.P, rt.estimator, self.period)
+        self.raw = self.est.S[S_RAW : S_RAW + 4]  # views of the estimate (updated in place): the reading
+        self.d = self.raw[1:]  # as taken (waist motor angle [rad], d2..d4 [m]), and d2..d4
         self.sup = Supervisor(rt.safety, self.P, model.joint_limits, self.period)
         self.motion = MotionCheck(rt.safety, self.P)  # following error and stall, joint space
         self._pid_ref = np.zeros(4)  # TRAJECTORY: last q_ref of the PID, and its rate
@@ -224,7 +226,12 @@ class Controller(ModeActions):
         """One control cycle at time ``now`` [s]: read, commands, compute, write."""
         self._read(now)
         self._drain(now)  # commands from the socket
-        self._compute(now)
+        # compute: supervise, then the law of the mode -> ONE command, self.u [V]; the joint-space checks
+        dt = self.read.dt
+        self._supervise(now)
+        self._law(now, dt)
+        if self.modes.mode in ACTIVE:
+            self._check_motion(now, dt)
         self._write(now)
 
     def _read(self, now: float) -> None:
@@ -240,34 +247,32 @@ class Controller(ModeActions):
         fw = self.fw
         sup = self.sup
         fresh = fw.receive(now)
-        self._latch(sup.transport(fw.link_error, now))
+        if fw.link_error:
+            self._fault(sup.transport(fw.link_error, now))
         if fw.bus_error:
             self._latch(sup.bus_error(fw.bus_error, now))
         r.sample_ok = False
         if fresh is not None:
             code = self.est.update(fresh.seq, fresh.position, fw.sent_at[fresh.seq])
             r.sample_ok = code == EST_OK
-            self._latch(sup.encoder(code, self.est, now))
-            self._latch(sup.encoder_flags(fresh.encoder_fault, now))
-        self._latch(sup.sample(r.sample_ok, now, r.gap, self.drives_motors))
-
-    def _compute(self, now: float) -> None:
-        """Supervise, then the law of the mode: ONE command, self.u [V]; then the joint-space checks."""
-        dt = self.read.dt
-        self._supervise(now)
-        self._law(now, dt)
-        if self.modes.mode in ACTIVE:
-            self._check_motion(now, dt)
+            if not r.sample_ok:
+                self._latch(sup.encoder(code, self.est, now))
+            f = sup.encoder_flags(fresh.encoder_fault, now)
+            if f is not None:
+                self._fault(f)
+        f = sup.sample(r.sample_ok, now, r.gap, self.drives_motors)
+        if f is not None:
+            self._fault(f)
 
     def _write(self, now: float) -> None:
         """Send the command (queued DEVICE_CMDs first), record the cycle, publish the status."""
         fw = self.fw
         fw.send_cycle(self.u, now)
-        if self.modes.mode != Mode.FAULT:
-            self._latch(self.sup.transport(fw.link_error, now))
+        if fw.link_error and self.modes.mode != Mode.FAULT:
+            self._fault(self.sup.transport(fw.link_error, now))
         tm = self.timing
         fill_record_k(self.rec, now, self.cycles, fw.last_sent_seq, int(self.modes.mode), self.this_fault,
-                      self.flags, fw.fw_faults, self.est.S[S_RAW : S_RAW + 4], self.est.q, self.est.qd, self.P,
+                      self.flags, fw.fw_faults, self.raw, self.est.q, self.est.qd, self.P,
                       self.diag, self.u, 0.0 if tm is None else tm.period_error_ns * 1e-9,
                       0.0 if tm is None else tm.last_exec_ns * 1e-9)
         if self.recorder is not None:
@@ -290,13 +295,17 @@ class Controller(ModeActions):
         if tm is not None and tm.late_cycles and mode in ACTIVE:  # at 0 V a slow loop endangers nothing
             self._latch(sup.overrun(tm.late_cycles, self.rt.loop.max_consecutive_misses, now))
         if now >= self.fw_grace_until:
-            self._latch(sup.firmware(fw.fw_faults, fw.state, now))
+            f = sup.firmware(fw.fw_faults, fw.state, now)
+            if f is not None:
+                self._fault(f)
         if self.modes.mode in ACTIVE:
             f = sup.firmware_state(fw, self.enabled_at, now)
             if f is not None:
                 self._fault(f)
             elif self.est.started:
-                self._latch(sup.limits(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4], now))
+                f = sup.limits(self.est.q, self.d, now)
+                if f is not None:
+                    self._fault(f)
 
     def _law(self, now: float, dt: float) -> None:
         mode = self.modes.mode
@@ -348,7 +357,9 @@ class Controller(ModeActions):
         if flags & CL.F_SATURATED:
             self._count_saturation()
         what = "J(q_ref)" if run.controller == "pid" else "beta"
-        self._latch(self.sup.law_output(flags, run.controller, what, holder.diag, holder.speed_ref, now))
+        f = self.sup.law_output(flags, run.controller, what, holder.diag, holder.speed_ref, now)
+        if f is not None:
+            self._fault(f)
         if self.modes.mode == Mode.FAULT and not self.fault_zeroed:
             self._servo(dt)  # a controlled-stop fault: hold from this very cycle
         elif self.modes.mode == Mode.FAULT:

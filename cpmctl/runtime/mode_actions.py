@@ -26,7 +26,6 @@ from cpmctl.control.approach import ApproachError
 from cpmctl.control.layout import F_ZERO_OUTPUT, PS_ARC_REF, PS_REF_STARTED
 from cpmctl.runtime.approach import FAILED, HAND_OVER, ApproachPhase, approach_target
 from cpmctl.runtime.commands import Command, PreparedRun
-from cpmctl.runtime.estimator import S_RAW
 from cpmctl.runtime.modes import ACTIVE, LATCHED, ON_PATH, Mode
 from cpmctl.runtime.servo import H_KD, bumpless_integral_k
 from cpmctl.runtime.supervisor import FaultRecord
@@ -112,7 +111,7 @@ class ModeActions:
         if new in ON_PATH:
             self.sup.strict()
         elif new in (Mode.HOLD, Mode.JOG) and old not in (Mode.HOLD, Mode.JOG):
-            self.sup.allow_from(self.est.q, self.est.S[S_RAW + 1 : S_RAW + 4])
+            self.sup.allow_from(self.est.q, self.d)
         if old == Mode.JOG and new != Mode.JOG:
             self.jog.end()
         if new not in ON_PATH:
