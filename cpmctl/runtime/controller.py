@@ -1,6 +1,16 @@
-"""THE control cycle. One :meth:`Controller.cycle` = receive this cycle's encoder frames (protocol
-codec, newest sequence number wins), estimate q and q', apply queued commands, supervise, evaluate
-the one law kernel of the mode, saturate, encode and send the voltage command, fill the record.
+"""THE control cycle. One :meth:`Controller.cycle` reads, computes and writes:
+
+* read: receive this cycle's encoder frames (protocol codec, newest sequence number wins),
+  estimate q and q' from a fresh sample; the cycle's state record is :class:`CycleRead`, and
+  the supervisor judges what was read (link and bus errors, the estimator's verdict, stale data);
+* commands queued by other threads are applied (:mod:`.mode_actions`);
+* compute: supervise (firmware, soft limits, loop overruns), then ONE law call of the mode gives
+  ONE command ``u`` (saturated by the kernel), then the joint-space motion checks;
+* write: encode and send the voltage command (queued DEVICE_CMDs first), fill the record, push it
+  to the flight recorder and telemetry, publish the status every ``publish_every`` cycles.
+
+Every fault comes from a :class:`~.supervisor.Supervisor` method; the controller only latches the
+records it returns. :meth:`Controller.status` reads what the cycles left and computes nothing.
 
 It never sleeps and takes the time as an argument, so the same object runs under the real-time
 daemon loop (:mod:`cpmctl.runtime.daemon`) and lock-step, as fast as possible, against the
@@ -12,7 +22,7 @@ in-process emulator (the experiments)::
     for k in range(n):
         ctl.cycle(k * ctl.period)                            # ctl.rec: this cycle's record
 
-What each mode outputs: DISABLED 0 V; HOLD / JOG the joint servo (:mod:`.servo`); PATH the TFL
+What each mode outputs: DISABLED and ESTOP 0 V; HOLD / JOG the joint servo (:mod:`.servo`); PATH the TFL
 kernel (robust (27) or state feedback); TRAJECTORY the PID baseline; STOPPING the same kernel with
 the speed reference ramping to 0, then HOLD; FAULT 0 V + DISABLE (immediately, or after a short
 controlled hold for the faults listed in :mod:`.supervisor`).
@@ -78,12 +88,16 @@ class _Pending:
 class CycleRead:
     """The state record of one cycle's read (filled in place, never reallocated)."""
 
-    __slots__ = ("gap", "dt", "sample_ok")
+    __slots__ = ("gap", "dt", "sample_ok", "raw", "d")
 
-    def __init__(self) -> None:
+    def __init__(self, est: Estimator) -> None:
         self.gap = 0.0  # s since the previous cycle (> period: the loop itself was late)
         self.dt = 0.0  # s, the gap bounded to [0, 10 periods]: the laws' time step
         self.sample_ok = False  # a fresh encoder sample was accepted this cycle
+        # views into the estimator's state (updated in place): the last accepted reading as taken,
+        # waist motor angle [rad] and d2..d4 [m]; and d2..d4 alone (q, q' are est.q, est.qd)
+        self.raw = est.S[S_RAW : S_RAW + 4]
+        self.d = self.raw[1:]
 
 
 class Controller(ModeActions):
@@ -97,8 +111,6 @@ class Controller(ModeActions):
         self.period = rt.loop.period
         self.modes = ModeMachine()
         self.est = Estimator(self.P, rt.estimator, self.period)
-        self.raw = self.est.S[S_RAW : S_RAW + 4]  # views of the estimate (updated in place): the reading
-        self.d = self.raw[1:]  # as taken (waist motor angle [rad], d2..d4 [m]), and d2..d4
         self.sup = Supervisor(rt.safety, self.P, model.joint_limits, self.period)
         self.motion = MotionCheck(rt.safety, self.P)  # following error and stall, joint space
         self._pid_ref = np.zeros(4)  # TRAJECTORY: last q_ref of the PID, and its rate
@@ -145,7 +157,7 @@ class Controller(ModeActions):
         self.publish_every = max(1, int(round(rt.loop.rate_hz / 10)))
         self.cycles = 0
         self.now = 0.0
-        self.read = CycleRead()
+        self.read = CycleRead(self.est)
         self._last_now: float | None = None
         self.timing = None  # LoopTiming of the real-time loop, if any
         self.last_lapse: dict | None = None
@@ -272,7 +284,7 @@ class Controller(ModeActions):
             self._fault(self.sup.transport(fw.link_error, now))
         tm = self.timing
         fill_record_k(self.rec, now, self.cycles, fw.last_sent_seq, int(self.modes.mode), self.this_fault,
-                      self.flags, fw.fw_faults, self.raw, self.est.q, self.est.qd, self.P,
+                      self.flags, fw.fw_faults, self.read.raw, self.est.q, self.est.qd, self.P,
                       self.diag, self.u, 0.0 if tm is None else tm.period_error_ns * 1e-9,
                       0.0 if tm is None else tm.last_exec_ns * 1e-9)
         if self.recorder is not None:
@@ -303,7 +315,7 @@ class Controller(ModeActions):
             if f is not None:
                 self._fault(f)
             elif self.est.started:
-                f = sup.limits(self.est.q, self.d, now)
+                f = sup.limits(self.est.q, self.read.d, now)
                 if f is not None:
                     self._fault(f)
 

@@ -111,7 +111,7 @@ class ModeActions:
         if new in ON_PATH:
             self.sup.strict()
         elif new in (Mode.HOLD, Mode.JOG) and old not in (Mode.HOLD, Mode.JOG):
-            self.sup.allow_from(self.est.q, self.d)
+            self.sup.allow_from(self.est.q, self.read.d)
         if old == Mode.JOG and new != Mode.JOG:
             self.jog.end()
         if new not in ON_PATH:
