@@ -44,11 +44,11 @@ ALLOWED_KEYS: dict[str, frozenset[str]] = {
 
 @dataclass(frozen=True)
 class PreparedRun:
-    """A validated ``start``: the law holder with its own arrays, ready for the loop."""
+    """A validated ``start``: the law holder with its own arrays, ready for the loop. Its speed
+    reference eta_2^2ref [m/s] is held once, in the holder's packed gains: ``holder.speed_ref``."""
 
     path: str
     controller: str  # robust | state_feedback | pid
-    speed: float  # eta_2^2ref [m/s]
     holder: Any  # PathFollower | PidTracker
 
 
@@ -147,4 +147,4 @@ class CommandParser:
                 holder = PathFollower(self.control.model.P, path, self.control.tfl_gains(ctl, float(speed)))
         except CpmError as err:
             raise CommandError(f"start: {err}") from None
-        return PreparedRun(path_name, ctl, float(speed), holder)
+        return PreparedRun(path_name, ctl, holder)
