@@ -128,3 +128,18 @@ def test_the_speed_reference_is_held_once_in_the_gains_the_kernel_reads(control)
     assert holder.speed_ref == holder.gains[CL.G_SPEED_REF] == 0.05 == ctl.speed_ref
     holder.speed_ref = 0.02
     assert holder.gains[CL.G_SPEED_REF] == 0.02 and ctl.status()["speed_ref_mm_s"] == pytest.approx(20.0)
+
+
+def test_cpmctl_status_says_estop_and_that_the_path_figures_are_the_run_s_end(control):
+    from cpmctl.cli.client_cmd import format_status
+    from cpmctl.runtime.stats import LoopStats
+
+    ctl, fw = make(control)
+    assert ctl.request({"cmd": "start", "path": "paper-fig4"})["ok"]
+    run(ctl, fw, 5)
+    ctl.request({"cmd": "estop"})
+    run(ctl, fw, 1)
+    text = format_status({**ctl.status(), "loop": LoopStats(1000.0).status()})
+    assert "mode               ESTOP (robust on paper-fig4)" in text
+    assert "ESTOP              latched at 0 V" in text and "reset to leave" in text
+    assert "at the end of the run" in text

@@ -160,10 +160,13 @@ def format_status(s: dict) -> str:
     faults = s.get("faults") or []
     listed = "; ".join(f"{f['code']}: {f['reason']}" for f in faults)
     lines.append("faults             " + (listed or "none"))
+    if s["mode"] == "ESTOP":
+        lines.append("ESTOP              latched at 0 V: every command but estop and reset is refused; reset to leave")
     if s.get("not_ready"):
         lines.append(f"NOT READY          {s['not_ready']} (start, jog and hold are refused until it clears)")
     lines.append(f"transversal error  {_num(s.get('transversal_error_mm'))} mm    "
-                 f"speed {_num(s.get('speed_mm_s'), '{:.1f}')} mm/s (ref {_num(s.get('speed_ref_mm_s'), '{:.0f}')})")
+                 f"speed {_num(s.get('speed_mm_s'), '{:.1f}')} mm/s (ref {_num(s.get('speed_ref_mm_s'), '{:.0f}')})"
+                 + (" at the end of the run" if s.get("path_figures") == "end of run" else ""))
     lp = s["loop"]
     lines.append(f"loop               {lp['rate_hz']:g} Hz, period error p99 "
                  f"{_num(lp.get('period_error_us_p99'), '{:.0f}')} us, exec p99 {_num(lp.get('exec_us_p99'), '{:.0f}')}"
