@@ -183,7 +183,7 @@ class ModeActions:
         if stopping:
             ap.slow_down(dt)
         result = ap.step(self.est.q, dt, now, self.q_ref, self.qd_ref)
-        self.run.holder.step(self.est.q, self.est.qd, 0.0)  # dt = 0: the transversal error, for status only
+        self.run.holder.step(self.est.q, self.est.qd, 0.0)  # dt = 0: evaluates the transversal error (record, status)
         # The servo's a = kp e + kd (q'_ref + ff - q') + ki int e: ff = q''_ref / kd adds exactly the
         # acceleration feedforward q''_ref of computed torque (M q''_ref) without a second servo kernel.
         ff = self.approach_qd_servo  # (in place: no arrays allocated per cycle)
