@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
-from cpmctl.control import layout as L
 from cpmctl.errors import GainError
 
 PATH_MODE, TRAJECTORY_MODE = "PATH", "TRAJECTORY"  # names of cpmctl.runtime.modes.Mode members
@@ -36,13 +35,17 @@ class Law:
     pack: Callable[[Any, float | None], Any]  # (ControlConfig, speed_ref or None) -> packed gains
     mode: str  # PATH_MODE or TRAJECTORY_MODE: the runtime mode it runs in
     config_section: str  # the section of controller.yaml `controllers:` its gains come from
-    speed_index: int  # index of eta_2^2ref in the packed gains (the controlled stop ramps it)
     follows_path: bool  # True: TFL path following; False: trajectory tracking (has trajectory_start)
     margin_of: str  # what its singularity margin (diag D_MARGIN) is the rcond_1 of
 
     @property
     def cli_name(self) -> str:
         return self.cli_names[0]
+
+    @property
+    def speed_index(self) -> int:
+        """Index of eta_2^2ref in its packed gains (what the controlled stop ramps): the holder's."""
+        return self.holder_class()._speed_index
 
     def holder_class(self) -> type:
         mod, cls = self.holder.split(":")
@@ -97,13 +100,13 @@ def _pack_pid(control, speed_ref: float | None = None):
 _ENTRIES = (
     Law("robust", ("robust",), "robust TFL path following, the Lyapunov redesign (27)",
         "cpmctl.control.runner:PathFollower", _pack_tfl(True), PATH_MODE, "transversal",
-        L.G_SPEED_REF, True, "beta"),
+        True, "beta"),
     Law("state_feedback", ("state-feedback", "state_feedback"), "TFL path following, plain state feedback K xi",
         "cpmctl.control.runner:PathFollower", _pack_tfl(False), PATH_MODE, "transversal",
-        L.G_SPEED_REF, True, "beta"),
+        True, "beta"),
     Law("pid", ("pid",), "independent-joint PID trajectory tracking (the paper's baseline)",
         "cpmctl.control.runner:PidTracker", _pack_pid, TRAJECTORY_MODE, "pid",
-        L.PG_SPEED_REF, False, "J(q_ref)"),
+        False, "J(q_ref)"),
 )
 
 LAWS: Mapping[str, Law] = MappingProxyType({law.name: law for law in _ENTRIES})

@@ -11,8 +11,8 @@ preallocated arrays for ``start`` -- and never waits on anything. A bad request 
             [trajectory_start ARC_M]               trajectory tracking only: the reference's arc
                                                    position at t = 0
     stop                                           controlled stop (speed ramps to 0, then HOLD)
-    estop                                          0 V and firmware DISABLE, this cycle
-    reset                                          leave FAULT (-> DISABLED), clear firmware faults
+    estop                                          0 V and firmware DISABLE, this cycle; latches ESTOP
+    reset                                          leave FAULT or ESTOP (-> DISABLED), clear firmware faults
     hold                                           joint position hold (enables from DISABLED)
     disable                                        0 V and DISABLE (not an emergency)
     jog     joint 1..4 | axis x|y|z, velocity V    start or renew a jog lease
@@ -45,11 +45,11 @@ ALLOWED_KEYS: dict[str, frozenset[str]] = {
 
 @dataclass(frozen=True)
 class PreparedRun:
-    """A validated ``start``: the law holder with its own arrays, ready for the loop."""
+    """A validated ``start``: the law holder with its own arrays, ready for the loop. Its speed
+    reference eta_2^2ref [m/s] is held once, in the holder's packed gains: ``holder.speed_ref``."""
 
     path: str
     controller: str  # the law's canonical name (cpmctl.control.laws)
-    speed: float  # eta_2^2ref [m/s]
     holder: Any  # the law's kernel holder (PathFollower | PidTracker)
     law: Law  # its registry entry: the mode it runs in, its speed index, ...
 
@@ -147,4 +147,4 @@ class CommandParser:
                 holder.start_at(float(arc0))  # a time-indexed trajectory starts at sigma(arc0)
         except CpmError as err:
             raise CommandError(f"start: {err}") from None
-        return PreparedRun(path_name, law.name, float(speed), holder, law)
+        return PreparedRun(path_name, law.name, holder, law)
