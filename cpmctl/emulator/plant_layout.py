@@ -13,6 +13,7 @@ entries. Each kernel module therefore compiles :data:`LAYOUT` into ``layout_seen
 
 from __future__ import annotations
 
+from cpmctl.layout_guard import fingerprint
 from cpmctl.model import layout as _model
 
 # actuator mass data (zero when the actuators are averaged into the links)
@@ -47,11 +48,12 @@ X_LEN = 56
 # the state vector x of the integrator: [q (4) rad, q' (4) rad/s]
 STATE_LEN = 8
 
-# Every index above plus the model layout's block starts, as the kernels see them.
+# Every index above plus the model layout: its block starts, and the fingerprint of every index in
+# it (cpmctl.layout_guard), so that a field moved inside a block of P invalidates these caches too.
 LAYOUT = (HOUSING_ANGLE, HOUSING_X, HOUSING_Y, M_HOUSING, M_ROD, VARYING, F_COULOMB, F_STATIC, V_STRIBECK,
           B_VISCOUS, V_STICK, STOP_K, STOP_C, VOLTAGE_LIMIT, LOCK_RAISE, LOCK_LOWER, LOCK_K, LOCK_C, LOCK_ON,
           X_LEN, STATE_LEN,
-          _model.PI0, _model.ACT0, _model.MOT0, _model.P_LEN, _model.GRAVITY)
+          _model.PI0, _model.ACT0, _model.MOT0, _model.P_LEN, _model.GRAVITY, fingerprint(("cpmctl.model.layout",)))
 
 
 def check_compiled_layout(*layout_seen_functions) -> None:
