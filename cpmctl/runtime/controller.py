@@ -16,11 +16,13 @@ It never sleeps and takes the time as an argument, so the same object runs under
 daemon loop (:mod:`cpmctl.runtime.daemon`) and lock-step, as fast as possible, against the
 in-process emulator (the experiments)::
 
-    ctl = Controller(control, runtime_sections(cfg), link)   # link: e.g. the emulator's PumpedLink
-    ctl.handshake()                                          # version, watchdog, first encoder frame
-    ctl.request({"cmd": "start", "path": "paper-fig4"})                # the default law
+    emu = InProcessEmulator(load_emulator("config/emulator.yaml"))  # the plant, stepped by us
+    ctl = Controller(control, runtime_sections(cfg), emu.host_link)  # a CanLink, as on the robot
+    ctl.handshake(sleep=emu.sleep)                           # version, watchdog, first encoder frame
+    ctl.request({"cmd": "start", "path": "paper-fig4"})      # the default law
     for k in range(n):
         ctl.cycle(k * ctl.period)                            # ctl.rec: this cycle's record
+        emu.service()                                        # lock-step: the plant's period
 
 What each mode outputs: DISABLED and ESTOP 0 V; HOLD / JOG the joint servo (:mod:`.servo`); PATH the TFL
 kernel (robust (27) or state feedback); TRAJECTORY the PID baseline; STOPPING the same kernel with
