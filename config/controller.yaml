@@ -28,8 +28,11 @@ paths:
       Y_c2: [0.0, 1.0, 0.0]
       Y_c3: [0.0, 0.0, 1.0]
     psi: 0.0
-  ellipse-fig3:          # the Fig. 3 plane, an ellipse (cpmctl/paths/ellipse.py): a = 130 mm along
-    kind: ellipse        # Y_c1, b = 100 mm along Y_c2; pi is the arc length, so speeds stay m/s
+  # An ellipse in the Fig. 3 plane (cpmctl/paths/ellipse.py): a = 130 mm along Y_c1, b = 100 mm
+  # along Y_c2; its pi is the arc length, so speeds stay m/s along the path. (The default path is
+  # the first entry; this name sorts after paper-fig3, so a copy dumped with sorted keys keeps it.)
+  vertical-ellipse:
+    kind: ellipse
     centre: [0.5, 0.0, 0.0]
     semi_axes: [0.13, 0.1]
     frame:

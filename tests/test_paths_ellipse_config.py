@@ -1,4 +1,4 @@
-"""The ellipse from controller.yaml: the shipped ellipse-fig3, a paths: entry picked by its kind, and
+"""The ellipse from controller.yaml: the shipped vertical-ellipse, a paths: entry picked by its kind, and
 bad ellipse entries refused naming file, key path and rule; `start --path` and `experiment --path`."""
 
 from __future__ import annotations
@@ -36,13 +36,13 @@ def write(tmp_path, repo):
 
 def test_the_shipped_ellipse_is_an_ellipse_in_the_fig3_plane(repo):
     control = load_control(str(repo / "config" / "controller.yaml"))
-    e, c = control.path("ellipse-fig3"), control.path("paper-fig3")
+    e, c = control.path("vertical-ellipse"), control.path("paper-fig3")
     assert isinstance(e, EllipsePath) and kind_of(e) is KINDS["ellipse"] and kind_of(c) is KINDS["circle"]
     assert e.semi_axes == (0.13, 0.1) and e.centre == c.centre and e.frame == c.frame
     assert len(e.params()) == KINDS["ellipse"].params_len and len(c.params()) == KINDS["circle"].params_len
     # start --path takes it like any other path
-    run = CommandParser(control, lambda *a: a, max_speed=0.2).parse({"cmd": "start", "path": "ellipse-fig3"}).run
-    assert run.path == "ellipse-fig3" and run.holder.path is e
+    run = CommandParser(control, lambda *a: a, max_speed=0.2).parse({"cmd": "start", "path": "vertical-ellipse"}).run
+    assert run.path == "vertical-ellipse" and run.holder.path is e
 
 
 ELLIPSE = {"kind": "ellipse", "centre": [0.5, 0.0, 0.0], "semi_axes": [0.12, 0.1],
@@ -76,10 +76,10 @@ def test_a_configured_ellipse_is_loaded_by_its_kind(write):
 def test_experiment_path_runs_on_the_ellipse_and_refuses_an_unknown_path(repo):
     cmd = [sys.executable, "-m", "cpmctl", "experiment", "robust-vs-state-feedback", "--duration", "3.0",
            "--json", "--quiet", "--transport", "memory"]
-    res = subprocess.run([*cmd, "--path", "ellipse-fig3"], capture_output=True, text=True, cwd=repo, timeout=600)
+    res = subprocess.run([*cmd, "--path", "vertical-ellipse"], capture_output=True, text=True, cwd=repo, timeout=600)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
-    assert out["path"] == "ellipse-fig3"
+    assert out["path"] == "vertical-ellipse"
     assert out["runs"]["robust"]["faults"] == 0 and out["runs"]["robust"]["transversal_max_mm"] < 1.0
     bad = subprocess.run([*cmd, "--path", "nowhere"], capture_output=True, text=True, cwd=repo, timeout=600)
     assert bad.returncode != 0 and "--path 'nowhere': not a path" in bad.stderr and "Traceback" not in bad.stderr

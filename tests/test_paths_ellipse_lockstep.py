@@ -1,5 +1,5 @@
 """The ellipse path followed on the shipped emulator, lock-step, through the daemon's own Controller:
-the robust law on ellipse-fig3 (config/controller.yaml) against the Fig. 3 circle in the same plane,
+the robust law on vertical-ellipse (config/controller.yaml) against the Fig. 3 circle in the same plane,
 and a far start that the approach governor brings onto the ellipse first."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from cpmctl.experiments.runner import run_once, with_start
 from cpmctl.experiments.scenarios import EXPERIMENTS
 from cpmctl.model.kinematics import inverse_kinematics_k
 
-ELLIPSE = "ellipse-fig3"
+ELLIPSE = "vertical-ellipse"
 
 
 @pytest.fixture(scope="module")

@@ -256,7 +256,8 @@ def test_renewing_keeps_the_jog_alive(control):
     "req, text",
     [
         ({"cmd": "fly"}, "unknown command 'fly'"),
-        ({"cmd": "start", "path": "nowhere"}, "unknown path 'nowhere' (known: paper-fig3, paper-fig4, ellipse-fig3)"),
+        ({"cmd": "start", "path": "nowhere"},
+         "unknown path 'nowhere' (known: paper-fig3, paper-fig4, vertical-ellipse)"),
         ({"cmd": "start", "controller": "lqr"}, "'controller' must be robust, state-feedback or pid"),
         ({"cmd": "start", "speed": 0.5}, "speed 500 mm/s exceeds the limit 200 mm/s"),
         ({"cmd": "start", "speed": "fast"}, "'speed' must be a finite number in m/s"),

@@ -7,7 +7,7 @@
 * ``law_numpy_us_median``: one step of the NumPy reference of the same law [us];
 * ``law_speedup``: their ratio;
 * ``pid_us_median``: one call of the PID baseline kernel [us];
-* ``law_ellipse_us_median``: the robust kernel on the ellipse path ``ellipse-fig3`` [us] (when the
+* ``law_ellipse_us_median``: the robust kernel on the ellipse path ``vertical-ellipse`` [us] (when the
   config has it);
 * ``jit_compile_cold_s``: import + first call in a fresh process with an empty NUMBA_CACHE_DIR
   (everything compiled) [s];
@@ -30,7 +30,7 @@ from cpmctl.config.shipped import shipped_path
 
 DEFAULT_CONFIG = Path(shipped_path("controller.yaml"))
 PATH_NAME = "paper-fig3"
-ELLIPSE_PATH = "ellipse-fig3"
+ELLIPSE_PATH = "vertical-ellipse"
 
 # Run in a subprocess: time the import and first call of the kernel (compiling or loading it).
 _FIRST_CALL = """

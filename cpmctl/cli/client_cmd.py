@@ -39,7 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("start", help="start path following (or the PID baseline) on a named path")
     p.add_argument("--path", metavar="NAME",
-                   help="a path named in controller.yaml, e.g. paper-fig3, paper-fig4, ellipse-fig3 "
+                   help="a path named in controller.yaml, e.g. paper-fig3, paper-fig4, vertical-ellipse "
                    "(default: the first)")
     p.add_argument("--controller", choices=CONTROLLER_CHOICES, default=CONTROLLER_CHOICES[0],
                    help=CONTROLLER_HELP)

@@ -88,7 +88,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "stop on the path, hold, disable (0 V), end both, remove the temporary files.",
     )
     p.add_argument("--path", metavar="NAME", help="a path of config/controller.yaml: paper-fig3, paper-fig4, "
-                   "ellipse-fig3, ... (default: the first)")
+                   "vertical-ellipse, ... (default: the first)")
     p.add_argument("--controller", choices=CONTROLLER_CHOICES, default=CONTROLLER_CHOICES[0], help=CONTROLLER_HELP)
     p.add_argument("--speed", type=float, metavar="MM_S", help="speed along the path in mm/s (default from config)")
     p.add_argument("--transport", choices=("serial", "slcan"), default="serial",

@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--duration", type=float, metavar="S", help="seconds per run (default: the experiment's)")
     p.add_argument("--path", metavar="NAME", help="run on this path of the controller config instead of the "
-                   "experiment's (any kind, e.g. ellipse-fig3; not for approach)")
+                   "experiment's (any kind, e.g. vertical-ellipse; not for approach)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout, nothing else")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument("--mcap", metavar="FILE", help="write the runs' cycle records with the Foxglove channels "

@@ -3,7 +3,7 @@
 Each :class:`PathKind` names the kind as controller.yaml writes it (``kind:``), the int id the
 jitted dispatcher :mod:`cpmctl.paths.kernels` branches on, the length of its packed parameters,
 the validated spec class (its NumPy geometry: :mod:`cpmctl.paths.spec`) and its config section.
-Named paths (paper-fig3, paper-fig4, ellipse-fig3) are entries of controller.yaml's ``paths:``,
+Named paths (paper-fig3, paper-fig4, vertical-ellipse) are entries of controller.yaml's ``paths:``,
 the operator's one definition of them; this registry holds the kinds they are made of.
 
 No numba here (the config loader imports it). Adding a kind: docs/extending.md.
