@@ -171,8 +171,6 @@ def test_no_file_cites_the_notes_outside_the_repo(files):
     assert not hits, "files citing what is not in the repo:\n" + "\n".join(hits)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 12: the integrator redraws docs/ARCHITECTURE.md, which still cites its origin")
 def test_architecture_page_cites_nothing_outside_the_repo():
     hits = outside_references([ROOT / ARCHITECTURE])
     assert not hits, "\n".join(hits)
