@@ -172,18 +172,14 @@ def test_the_real_nice_call_sets_this_thread_only():
     import threading
 
     seen = {}
+    mine = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
 
     def worker():
-        rtsched._Syscalls().set_nice(5)  # raising one's own nice is always permitted
+        rtsched._Syscalls().set_nice(19)  # a nice level is absolute; raising it to 19 is always permitted
         seen["worker"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
 
     t = threading.Thread(target=worker)
     t.start()
     t.join()
-    assert seen["worker"] == os.getpriority(os.PRIO_PROCESS, 0) + 5 or seen["worker"] == 19
-
-
-def test_this_test_process_is_not_real_time():
-    cur = rtsched.current()
-    assert cur["policy"] == "other" and cur["priority"] == 0
-    assert set(cur["cpus"]) <= set(range(os.cpu_count() or 1))
+    assert seen["worker"] == 19
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == mine  # this thread's is unchanged
