@@ -153,9 +153,10 @@ class Controller(ModeActions):
         self.fw_grace_until = 0.0
         # commands from other threads, and the status they read
         self.inbox: queue.SimpleQueue[_Pending] = queue.SimpleQueue()
-        self.snapshot: dict = {}
-        # ~10 Hz (a status build is ~20 us: rarer than 1 % of cycles keeps it out of the p99),
-        # and after every posted command
+        # What the loop publishes for the socket thread (:attr:`snapshot`): ~10 Hz and after every
+        # posted command. The loop only copies (:meth:`_capture`, a few us); the socket thread
+        # builds the status dict from the copy (:meth:`_format`, ~100 us that stay out of the cycle).
+        self._captured: dict | None = None
         self.publish_every = max(1, int(round(rt.loop.rate_hz / 10)))
         self.cycles = 0
         self.now = 0.0
@@ -164,7 +165,7 @@ class Controller(ModeActions):
         self.timing = None  # LoopTiming of the real-time loop, if any
         self.last_lapse: dict | None = None
         self.last_run: PreparedRun | None = None
-        self.snapshot = self.status()
+        self._captured = self._capture()
 
     # --- start-up --------------------------------------------------------------------------------
     def handshake(self, timeout: float | None = None, **kw) -> None:
@@ -174,7 +175,7 @@ class Controller(ModeActions):
                                   self.period, **kw)
         code = self.est.update(first.seq, first.position, self.fw.sent_at[first.seq])
         self._latch(self.sup.encoder(code, self.est, 0.0, "first encoder sample: "))
-        self.snapshot = self.status()
+        self._captured = self._capture()
 
     # --- commands ------------------------------------------------------------------------------
     def request(self, req: dict) -> dict:
@@ -232,7 +233,7 @@ class Controller(ModeActions):
             except Exception as err:  # noqa: BLE001 - never let a command kill the loop
                 log.exception("command %s failed", p.command.name)
                 p.reply = {"ok": False, "error": f"{p.command.name}: internal error: {err}", "kind": "refused"}
-            self.snapshot = self.status()  # before the reply: a status right after it shows the effect
+            self._captured = self._capture()  # before the reply: a status right after it shows the effect
             p.event.set()
 
     # --- the cycle ----------------------------------------------------------------------------------
@@ -295,7 +296,7 @@ class Controller(ModeActions):
             self.telemetry.offer(self.rec)
         self.cycles += 1
         if self.cycles % self.publish_every == 0:
-            self.snapshot = self.status()
+            self._captured = self._capture()
 
     def _latch(self, f: FaultRecord | None) -> None:
         if f is not None:
@@ -445,51 +446,78 @@ class Controller(ModeActions):
         return 0.0 if self.run is None else self.run.holder.speed_ref
 
     # --- status ------------------------------------------------------------------------------------
+    @property
+    def snapshot(self) -> dict:
+        """The status as the loop last published it (:meth:`_capture`); built by the caller's thread."""
+        return self._format(self._captured)
+
     def status(self) -> dict:
-        """The status object (the socket adds ``loop``). SI values plus the display fields in mm.
+        """The status object now (the socket adds ``loop``). SI values plus the display fields in mm.
 
         It reads what the cycles recorded and computes nothing: the path figures are those of the
         run's last law step (``path_figures``: "live" while a path mode runs it, "end of run" for
         a run that ended, in FAULT too), the wrist position that of the last record."""
+        return self._format(self._capture())
+
+    def _capture(self) -> dict:
+        """Copies of what the cycles change, taken in the loop thread (no formatting: a few us)."""
         run = self.run
-        mode = self.modes.mode
         shown = run if run is not None else self.last_run
+        sup, motion = self.sup, self.motion
+        return {
+            "mode": self.modes.mode, "since": self.modes.since, "faults": list(self.faults), "shown": shown,
+            "diag": (shown.holder.diag if shown is not None else self.zero_diag).copy(),
+            "speed_ref": shown.holder.speed_ref if shown is not None else None,
+            "approach": None if self.approach is None else self.approach.describe(self.now),
+            "last_approach": self.last_approach, "q": self.est.q.copy(), "qd": self.est.qd.copy(),
+            "u": self.u.copy(), "wrist": self.rec[R_Y : R_Y + 3].copy(),
+            "saturated": (self.saturated_cycles, list(self.saturated_axis)),
+            "not_ready": sup.not_ready, "rejected": self.est.rejected,
+            "stale": (sup.max_stale, sup.stale_age, sup.max_stale_age), "armed": sup.armed,
+            "motion": (bool(motion.S[S_ARMED]), motion.max_timer, float(motion.S[S_PEAK])),
+            "jog": self.jog.describe(), "last_lapse": self.last_lapse,
+            "transitions": list(self.modes.history)[-8:], "cycles": self.cycles, "now": self.now,
+        }
+
+    def _format(self, c: dict) -> dict:
+        """The status dict of a capture (any thread). The firmware session's facts and the link's
+        counters are read here, as they are: they are counters and states the loop replaces whole."""
+        mode, shown, diag = c["mode"], c["shown"], c["diag"]
         on_path = shown is not None
-        diag = shown.holder.diag if on_path else self.zero_diag
+        max_stale, stale_age, max_stale_age = c["stale"]
+        armed, max_timer, peak = c["motion"]
         return {
             "mode": mode.name,
-            "since": round(self.modes.since, 6),
-            "faults": [f.as_dict() for f in self.faults],
+            "since": round(c["since"], 6),
+            "faults": [f.as_dict() for f in c["faults"]],
             "transversal_error_mm": float(diag[CL.D_DISTANCE]) * 1e3 if on_path else None,
             "speed_mm_s": float(diag[CL.D_ETA + 1]) * 1e3 if on_path else None,
-            "speed_ref_mm_s": shown.holder.speed_ref * 1e3 if on_path else None,
+            "speed_ref_mm_s": c["speed_ref"] * 1e3 if on_path else None,
             "path": None if shown is None else shown.path,
             "path_figures": None if shown is None else "live" if mode in ON_PATH else "end of run",
-            "phase": ("approach" if self.approach is not None else "follow") if mode in ON_PATH else None,
-            "approach": None if self.approach is None else self.approach.describe(self.now),
-            "last_approach": self.last_approach,
+            "phase": ("approach" if c["approach"] is not None else "follow") if mode in ON_PATH else None,
+            "approach": c["approach"],
+            "last_approach": c["last_approach"],
             "controller": None if shown is None else shown.controller,
             "arc_m": float(diag[CL.D_ETA]) if on_path else None,
             "xi": [float(x) for x in diag[CL.D_XI : CL.D_XI + 6]],
             "margin": float(diag[CL.D_MARGIN]),
-            "q": self.est.q.tolist(),
-            "qd": self.est.qd.tolist(),
-            "u": self.u.tolist(),
-            "wrist_mm": [float(v) * 1e3 for v in self.rec[R_Y : R_Y + 3]],
-            "saturation": {"cycles": self.saturated_cycles, "per_axis": list(self.saturated_axis)},
+            "q": c["q"].tolist(),
+            "qd": c["qd"].tolist(),
+            "u": c["u"].tolist(),
+            "wrist_mm": [float(v) * 1e3 for v in c["wrist"]],
+            "saturation": {"cycles": c["saturated"][0], "per_axis": c["saturated"][1]},
             "firmware": self.fw.describe(),
-            "ready": self.sup.not_ready is None,
-            "not_ready": self.sup.not_ready,  # why start / jog / hold are refused now, or None
-            "estimator": {"rejected": self.est.rejected, "max_stale_cycles": self.sup.max_stale,
-                          "stale_ms": round(self.sup.stale_age * 1e3, 3),
-                          "max_stale_ms": round(self.sup.max_stale_age * 1e3, 3)},
-            "path_check_armed": self.sup.armed,
-            "motion_check": {"following_armed": bool(self.motion.S[S_ARMED]),
-                             "max_stall_s": round(self.motion.max_timer, 4),
-                             "peak_following_fraction": round(float(self.motion.S[S_PEAK]), 4)},
-            "jog": {**self.jog.describe(), "lease_s": self.jog.lease, "last_lapse": self.last_lapse},
-            "transitions": [t.as_dict() for t in list(self.modes.history)[-8:]],
-            "cycles": self.cycles,
-            "time": round(self.now, 6),
+            "ready": c["not_ready"] is None,
+            "not_ready": c["not_ready"],  # why start / jog / hold are refused now, or None
+            "estimator": {"rejected": c["rejected"], "max_stale_cycles": max_stale,
+                          "stale_ms": round(stale_age * 1e3, 3), "max_stale_ms": round(max_stale_age * 1e3, 3)},
+            "path_check_armed": c["armed"],
+            "motion_check": {"following_armed": armed, "max_stall_s": round(max_timer, 4),
+                             "peak_following_fraction": round(peak, 4)},
+            "jog": {**c["jog"], "lease_s": self.jog.lease, "last_lapse": c["last_lapse"]},
+            "transitions": [t.as_dict() for t in c["transitions"]],
+            "cycles": c["cycles"],
+            "time": round(c["now"], 6),
             "link": dict(self.fw.link.counters),
         }
