@@ -55,6 +55,12 @@ def _widen(allow_lo, allow_hi, lo, hi, x, allowance) -> None:
         allow_hi[i] = max(hi[i], x[i] + allowance)
 
 
+def _joint_outside(q, i: int, lo, hi) -> str:
+    """The line naming joint i, outside the limits [lo[i], hi[i]]."""
+    return (f"{JOINT_NAMES[i]} joint q{i + 1} = {q[i]:.4f} rad is outside the soft limits "
+            f"[{lo[i]:.4f}, {hi[i]:.4f}] rad")
+
+
 def _check(allow_lo, allow_hi, lo, hi, x, allowance) -> int:
     """Ratchet widened limits in as x moves back inside (never out again); the first index
     outside, or -1."""
@@ -187,19 +193,14 @@ class Supervisor:
         """A line naming the first joint outside the soft limits, or None."""
         for i in range(4):
             if not self.q_lo[i] <= q[i] <= self.q_hi[i]:
-                return (f"{JOINT_NAMES[i]} joint q{i + 1} = {q[i]:.4f} rad is outside the soft limits "
-                        f"[{self.q_lo[i]:.4f}, {self.q_hi[i]:.4f}] rad")
+                return _joint_outside(q, i, self.q_lo, self.q_hi)
         return None
 
     def limits(self, q: np.ndarray, d: np.ndarray, now: float) -> FaultRecord | None:
         """q (4,) against the joint limits in force, d (3,) against the stroke less the margin."""
-        lo, hi = self.allow_lo, self.allow_hi
-        i = _check(lo, hi, self.q_lo, self.q_hi, q, LIMIT_ALLOWANCE)
+        i = _check(self.allow_lo, self.allow_hi, self.q_lo, self.q_hi, q, LIMIT_ALLOWANCE)
         if i >= 0:
-            return FaultRecord(
-                FaultCode.JOINT_LIMIT,
-                f"{JOINT_NAMES[i]} joint q{i + 1} = {q[i]:.4f} rad is outside the soft limits "
-                f"[{lo[i]:.4f}, {hi[i]:.4f}] rad", now)
+            return FaultRecord(FaultCode.JOINT_LIMIT, _joint_outside(q, i, self.allow_lo, self.allow_hi), now)
         lo, hi = self.allow_d_lo, self.allow_d_hi
         k = _check(lo, hi, self.d_lo, self.d_hi, d, STROKE_ALLOWANCE)
         if k >= 0:
