@@ -65,13 +65,10 @@ def is_stop_line(line: bytes) -> bool:
     return _STOP_LINE.fullmatch(line) is not None
 
 
-class TokenBucket:
-    """``rate`` tokens per second, at most ``burst`` stored. ``take(now)`` spends one if there is one;
-    ``available`` / ``spend`` do the same in two steps (to spend from two buckets or neither)."""
+class _Refill:
+    """A store of ``tokens`` that refills at ``rate`` per second up to ``burst``, full at ``now``."""
 
     __slots__ = ("rate", "burst", "tokens", "stamp")
-
-    EPS = 1e-9  # a token short by less than this (float round-off of the refill) counts as whole
 
     def __init__(self, rate: float, burst: float, now: float):
         self.rate = float(rate)
@@ -83,6 +80,15 @@ class TokenBucket:
         if now > self.stamp:
             self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
             self.stamp = now
+
+
+class TokenBucket(_Refill):
+    """``rate`` tokens per second, at most ``burst`` stored. ``take(now)`` spends one if there is one;
+    ``available`` / ``spend`` do the same in two steps (to spend from two buckets or neither)."""
+
+    __slots__ = ()
+
+    EPS = 1e-9  # a token short by less than this (float round-off of the refill) counts as whole
 
     def available(self, now: float) -> bool:
         self._fill(now)
@@ -104,22 +110,12 @@ class TokenBucket:
         return now + max((1.0 - self.tokens) / self.rate, 1e-6)
 
 
-class CpuBudget:
-    """A token bucket of CPU seconds: refills at ``share`` s per s up to ``burst`` s; ``charge(cost)``
-    spends (down to a debt of at most ``burst``, so recovery after an attack takes <= 2 burst / share)."""
+class CpuBudget(_Refill):
+    """A token bucket of CPU seconds: refills at ``rate`` = the CPU share (s per s) up to ``burst`` s;
+    ``charge(cost)`` spends (down to a debt of at most ``burst``, so recovery after an attack takes
+    <= 2 burst / share)."""
 
-    __slots__ = ("share", "burst", "tokens", "stamp")
-
-    def __init__(self, share: float, burst: float, now: float):
-        self.share = float(share)
-        self.burst = float(burst)
-        self.tokens = float(burst)
-        self.stamp = now
-
-    def _fill(self, now: float) -> None:
-        if now > self.stamp:
-            self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.share)
-            self.stamp = now
+    __slots__ = ()
 
     def available(self, now: float) -> bool:
         self._fill(now)
@@ -131,4 +127,4 @@ class CpuBudget:
     def debt_time(self, now: float) -> float:
         """Seconds until the budget is positive again (0 if it is)."""
         self._fill(now)
-        return 0.0 if self.tokens > 0.0 else (1e-6 - self.tokens) / self.share
+        return 0.0 if self.tokens > 0.0 else (1e-6 - self.tokens) / self.rate
