@@ -15,6 +15,13 @@ from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 from cpmctl.model.layout import A2, A3, D1
 
 
+@njit(cache=True, inline="always")
+def _trig_k(q):
+    """(c1, s1, c2, s2, c23, s23): cos and sin of q1, q2 and q2 + q3, the terms of h's derivatives."""
+    q23 = q[1] + q[2]
+    return math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1]), math.cos(q23), math.sin(q23)
+
+
 @njit(cache=True)
 def wrist_output_k(q, P, y):
     """y = h(q), shape (4,)."""
@@ -34,12 +41,7 @@ def output_jacobian_k(q, P, J):
     """J = dh/dq, shape (4, 4)."""
     a2 = P[A2]
     a3 = P[A3]
-    c1 = math.cos(q[0])
-    s1 = math.sin(q[0])
-    c2 = math.cos(q[1])
-    s2 = math.sin(q[1])
-    c23 = math.cos(q[1] + q[2])
-    s23 = math.sin(q[1] + q[2])
+    c1, s1, c2, s2, c23, s23 = _trig_k(q)
     rho = a2 * c2 + a3 * c23
     rho_2 = -a2 * s2 - a3 * s23  # d rho / d q2
     rho_3 = -a3 * s23  # d rho / d q3
@@ -66,12 +68,7 @@ def output_jacobian_dot_qd_k(q, qd, P, out):
     """out = (d/dt J(q)) q' = (q'^T Hess(h_k) q')_k, shape (4,): the velocity-product part of y''."""
     a2 = P[A2]
     a3 = P[A3]
-    c1 = math.cos(q[0])
-    s1 = math.sin(q[0])
-    c2 = math.cos(q[1])
-    s2 = math.sin(q[1])
-    c23 = math.cos(q[1] + q[2])
-    s23 = math.sin(q[1] + q[2])
+    c1, s1, c2, s2, c23, s23 = _trig_k(q)
     w1 = qd[0]
     w2 = qd[1]
     w23 = qd[1] + qd[2]
