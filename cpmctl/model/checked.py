@@ -77,30 +77,43 @@ def joint_code_k(q, P):
 
 
 @njit(cache=True)
+def _q_code_k(shapes_ok, q, P, in_domain):
+    """The check every q-taking kernel opens with: RETYPE unless shapes_ok (the caller's shape
+    test, so q is not read when it fails); else q finite (and, where in_domain, in l^-1's domain)."""
+    if not shapes_ok:
+        return RETYPE
+    if in_domain:
+        return joint_code_k(q, P)
+    return finite_code_k(q, 4, BAD_Q)
+
+
+@njit(cache=True)
 def _dynamics_k(q, qd, P, M, bias, A, work):
     combined_model_k(q, qd, P, M, bias, A, work[MW_DD : MW_DD + 64].reshape((4, 4, 4)), work[MW_G : MW_G + 4],
                      work[MW_ACT : MW_ACT + 9].reshape((3, 3)))
 
 
+@njit(cache=True)
+def _static_dynamics_k(q, P, M, bias, A, work):
+    """(15) at q' = 0 (M and A do not depend on q')."""
+    qd0 = work[MW_QD0 : MW_QD0 + 4]
+    qd0[:] = 0.0
+    _dynamics_k(q, qd0, P, M, bias, A, work)
+
+
 @njit(_sig(_V, _V, _M, _V), cache=True)
 def mass_matrix_checked_k(q, P, M, work):
     """M(q) (4,4) of (15); returns an error code."""
-    if q.size != 4 or M.shape != (4, 4):
-        return RETYPE
-    code = joint_code_k(q, P)
+    code = _q_code_k(q.size == 4 and M.shape == (4, 4), q, P, True)
     if code == 0:
-        qd0 = work[MW_QD0 : MW_QD0 + 4]
-        qd0[:] = 0.0
-        _dynamics_k(q, qd0, P, M, work[MW_BIAS : MW_BIAS + 4], work[MW_A : MW_A + 16].reshape((4, 4)), work)
+        _static_dynamics_k(q, P, M, work[MW_BIAS : MW_BIAS + 4], work[MW_A : MW_A + 16].reshape((4, 4)), work)
     return code
 
 
 @njit(_sig(_V, _V, _V, _V, _V), cache=True)
 def bias_forces_checked_k(q, qd, P, bias, work):
     """C~(q, q') q' + G(q) (4,) of (15); returns an error code."""
-    if q.size != 4 or qd.size != 4 or bias.size != 4:
-        return RETYPE
-    code = joint_code_k(q, P)
+    code = _q_code_k(q.size == 4 and qd.size == 4 and bias.size == 4, q, P, True)
     if code == 0:
         code = finite_code_k(qd, 4, BAD_QD)
     if code == 0:
@@ -112,22 +125,16 @@ def bias_forces_checked_k(q, qd, P, bias, work):
 @njit(_sig(_V, _V, _M, _V), cache=True)
 def input_matrix_checked_k(q, P, A, work):
     """A(q) (4,4) of (15); returns an error code."""
-    if q.size != 4 or A.shape != (4, 4):
-        return RETYPE
-    code = joint_code_k(q, P)
+    code = _q_code_k(q.size == 4 and A.shape == (4, 4), q, P, True)
     if code == 0:
-        qd0 = work[MW_QD0 : MW_QD0 + 4]
-        qd0[:] = 0.0
-        _dynamics_k(q, qd0, P, work[MW_M : MW_M + 16].reshape((4, 4)), work[MW_BIAS : MW_BIAS + 4], A, work)
+        _static_dynamics_k(q, P, work[MW_M : MW_M + 16].reshape((4, 4)), work[MW_BIAS : MW_BIAS + 4], A, work)
     return code
 
 
 @njit(_sig(_V, _V, _V), cache=True)
 def wrist_output_checked_k(q, P, y):
     """h(q) (4,); returns an error code."""
-    if q.size != 4 or y.size != 4:
-        return RETYPE
-    code = finite_code_k(q, 4, BAD_Q)
+    code = _q_code_k(q.size == 4 and y.size == 4, q, P, False)
     if code == 0:
         wrist_output_k(q, P, y)
     return code
@@ -136,9 +143,7 @@ def wrist_output_checked_k(q, P, y):
 @njit(_sig(_V, _V, _M), cache=True)
 def output_jacobian_checked_k(q, P, J):
     """dh/dq (4,4); returns an error code."""
-    if q.size != 4 or J.shape != (4, 4):
-        return RETYPE
-    code = finite_code_k(q, 4, BAD_Q)
+    code = _q_code_k(q.size == 4 and J.shape == (4, 4), q, P, False)
     if code == 0:
         output_jacobian_k(q, P, J)
     return code
@@ -147,9 +152,7 @@ def output_jacobian_checked_k(q, P, J):
 @njit(_sig(_V, _V, _M), cache=True)
 def actuator_maps_checked_k(q, P, maps):
     """Rows l(q), l'(q), l''(q) (3,3) of (14); returns an error code."""
-    if q.size != 4 or maps.shape != (3, 3):
-        return RETYPE
-    code = joint_code_k(q, P)
+    code = _q_code_k(q.size == 4 and maps.shape == (3, 3), q, P, True)
     if code == 0:
         actuator_maps_k(q, P, maps[0], maps[1], maps[2])
     return code
