@@ -1,9 +1,11 @@
-"""Small dense linear algebra for the per-cycle kernels: in-place LU, solves, 1-norms.
+"""Small dense linear algebra for the per-cycle kernels: in-place LU, solves, 1- and 2-norms.
 
 numba's np.linalg allocates, so the kernels use these instead. n is the matrix order (4 here).
 """
 
 from __future__ import annotations
+
+import math
 
 from numba import njit
 
@@ -92,3 +94,12 @@ def norm1_k(a, n):
         if s > best:
             best = s
     return best
+
+
+@njit(cache=True)
+def norm2_k(x, n):
+    """Euclidean norm of x[:n] (summed in index order)."""
+    s = 0.0
+    for i in range(n):
+        s += x[i] * x[i]
+    return math.sqrt(s)

@@ -12,8 +12,6 @@
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
 
 from cpmctl.control.layout import (
@@ -29,6 +27,7 @@ from cpmctl.control.layout import (
     MODE_ROBUST,
     S_INTEGRAL,
 )
+from cpmctl.control.linalg import norm2_k
 from cpmctl.control.saturation import clamp_integral_k
 from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
 
@@ -54,10 +53,7 @@ def integrate_tangential_k(state, gains, err, dt):
 @njit(cache=True)
 def transversal_k(xi, gains, v, off):
     """v[off:off+3] = v_perp (state feedback or (27), by gains[G_MODE]); returns ||xi||."""
-    n2 = 0.0
-    for c in range(6):
-        n2 += xi[c] * xi[c]
-    n = math.sqrt(n2)
+    n = norm2_k(xi, 6)
     robust = gains[G_MODE] == MODE_ROBUST
     mu = gains[G_MU]
     for r in range(3):

@@ -66,7 +66,7 @@ from cpmctl.control.layout import (
     W_TMP,
     W_X,
 )
-from cpmctl.control.linalg import lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k
+from cpmctl.control.linalg import lu_factor_k, lu_inverse_k, lu_solve_k, norm1_k, norm2_k
 from cpmctl.control.saturation import clamp_integral_k, clip_k
 from cpmctl.control.tfl import begin_step_k, finish_k, m4
 from cpmctl.layout_guard import FINGERPRINT, check_compiled_layout
@@ -90,11 +90,7 @@ def pid_track_step_k(q, qd, dt, P, path_kind, path_params, gains, state, work, u
     if early:
         return finish_k(early, u_out, diag_out)
     flags = 0
-    xi = diag_out[D_XI : D_XI + 6]
-    n2 = 0.0
-    for c in range(6):
-        n2 += xi[c] * xi[c]
-    diag_out[D_XI_NORM] = math.sqrt(n2)
+    diag_out[D_XI_NORM] = norm2_k(diag_out[D_XI : D_XI + 6], 6)
     act = work[W_ACT : W_ACT + 9].reshape((3, 3))
     actuator_maps_k(q, P, act[0], act[1], act[2])
     auth = math.inf
