@@ -20,6 +20,7 @@ import binascii
 
 from cobs import cobs as _cobs
 
+from .delimited import DROPPED, OVERLONG, RECORD, DelimitedSplitter
 from .errors import FramingError
 from .frame import MAX_CAN_ID, MAX_DATA_LENGTH, Frame
 
@@ -96,13 +97,12 @@ class StreamDecoder:
     line, not errors.
     """
 
-    __slots__ = ("counters", "_buf", "_skipping", "last_error")
+    __slots__ = ("counters", "_split", "last_error")
 
     def __init__(self) -> None:
         self.counters = {"frames": 0, "cobs_error": 0, "short_frame": 0, "crc_error": 0,
                          "bad_header": 0, "oversize": 0, "bytes_dropped": 0}
-        self._buf = bytearray()
-        self._skipping = False
+        self._split = DelimitedSplitter(DELIMITER, MAX_ENCODED)
         self.last_error: FramingError | None = None
 
     @property
@@ -114,39 +114,23 @@ class StreamDecoder:
     @property
     def pending(self) -> int:
         """Bytes held of a frame not yet delimited."""
-        return len(self._buf)
+        return self._split.pending
 
     def feed(self, data: bytes) -> list[Frame]:
         frames: list[Frame] = []
-        start = 0
-        n = len(data)
-        while start <= n:
-            z = data.find(b"\x00", start)
-            part = data[start:] if z < 0 else data[start:z]
-            if self._skipping:
-                self.counters["bytes_dropped"] += len(part)
-            elif len(self._buf) + len(part) > MAX_ENCODED:
-                self._reject(FramingError("oversize", "no delimiter within "
-                                                      f"{MAX_ENCODED} bytes"), len(self._buf) + len(part))
-                self._buf.clear()
-                self._skipping = True
-            else:
-                self._buf += part
-            if z < 0:
-                break
-            # a delimiter: the candidate frame is complete
-            if self._skipping:
-                self._skipping = False
-            elif self._buf:
-                candidate = bytes(self._buf)
-                self._buf.clear()
-                try:
-                    frames.append(decode_serial_frame(candidate))
-                except FramingError as err:
-                    self._reject(err, len(candidate))
-                else:
-                    self.counters["frames"] += 1
-            start = z + 1
+        for event, value in self._split.split(data):
+            if event == RECORD:
+                if value:  # a candidate frame between two delimiters (none between 0x00 0x00)
+                    try:
+                        frames.append(decode_serial_frame(value))
+                    except FramingError as err:
+                        self._reject(err, len(value))
+                    else:
+                        self.counters["frames"] += 1
+            elif event == OVERLONG:
+                self._reject(FramingError("oversize", f"no delimiter within {MAX_ENCODED} bytes"), value)
+            elif event == DROPPED:
+                self.counters["bytes_dropped"] += value
         return frames
 
     def _reject(self, err: FramingError, nbytes: int) -> None:

@@ -23,6 +23,7 @@ adapter drops bus traffic while closed.
 from __future__ import annotations
 
 from firmware_protocol import Frame
+from firmware_protocol.delimited import END_OVERLONG, OVERLONG, RECORD, DelimitedSplitter
 
 from .framed_stream import ByteStreamLink
 from .pty_end import PtyDeviceEnd, PtyEnd
@@ -46,36 +47,20 @@ class SlcanAdapterCore:
         self.bitrate_code: int | None = None
         self.counters = {"commands": 0, "host_frames": 0, "delivered": 0, "bad_command": 0,
                          "unsupported": 0, "dropped_closed": 0, "overlong": 0}
-        self._line = bytearray()
-        self._discarding = False
+        self._lines = DelimitedSplitter(ord("\r"), MAX_LINE)
         self._overrun = False
 
     def feed(self, data: bytes) -> tuple[bytes, list[Frame]]:
         """Process host bytes. Returns (bytes to write back to the host, frames for the bus)."""
         reply = bytearray()
         frames: list[Frame] = []
-        start = 0
-        n = len(data)
-        while start < n:
-            cr = data.find(b"\r", start)
-            part = data[start:] if cr < 0 else data[start:cr]
-            if not self._discarding:
-                if len(self._line) + len(part) > MAX_LINE:
-                    self.counters["overlong"] += 1
-                    self._line.clear()
-                    self._discarding = True
-                else:
-                    self._line += part
-            if cr < 0:
-                break
-            if self._discarding:
-                self._discarding = False
+        for event, value in self._lines.split(data):
+            if event == RECORD:
+                reply += self._command(value, frames)
+            elif event == OVERLONG:
+                self.counters["overlong"] += 1
+            elif event == END_OVERLONG:
                 reply += BELL
-            else:
-                line = bytes(self._line)
-                self._line.clear()
-                reply += self._command(line, frames)
-            start = cr + 1
         return bytes(reply), frames
 
     def deliver(self, frame: Frame) -> bytes:
