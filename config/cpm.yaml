@@ -8,7 +8,7 @@
 # chosen so that both experiment circles of the paper (vertical, centre [0.5, 0, 0] m; horizontal,
 # centre [0, 0.5, 0.1] m; r = 0.1 m) are reachable at 0.1 m/s inside the voltage limit, clear of
 # the elbow singularity, the actuator stroke ends and the actuator geometry singularities
-# (tests/test_model_workspace.py proves it). Replace them with measured values on a real robot.
+# (tests/model/test_model_workspace.py proves it). Replace them with measured values on a real robot.
 #
 # Frames: standard Denavit-Hartenberg, T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i) with
 # (d, a, alpha) = (d1, 0, +pi/2), (0, a2, 0), (0, a3, 0), (0, a4, 0); base z up. Frame i sits at

@@ -13,7 +13,7 @@
 #   * friction the model omits: Coulomb (with a Stribeck breakaway peak) and viscous, in every
 #     joint. At the pitch joints 2-4, F_c is at least 10 % of the largest gravity torque the joint
 #     carries over the workspace; at the waist at least the elbow's value
-#     (tests/test_plant_scenarios.py computes those torques from the model and checks the rule);
+#     (tests/emulator/test_plant_scenarios.py computes those torques from the model and checks the rule);
 #   * self-locking drives (cpmctl/emulator/self_lock.py, docs/emulator-time.md): the lead screws'
 #     nuts (lambda = 9.0 deg below phi = 11 deg: eta_fwd 0.44, eta_back -0.21) and the worm gear
 #     (lambda = 3 deg, phi = 5.7 deg) hold any load at 0 V; driven, they lose 1 - eta_fwd of the power;

@@ -18,7 +18,7 @@ The fast path handles the common case only and *declines* everything else by ret
 On ``None`` the caller runs the generic codec, the reference, which then saturates, reports or
 raises exactly as it always did. So saturation, NaN handling, strict mode, the error types and
 their messages are the reference's by construction; the fast path only skips work when there is
-nothing to report. ``tests/test_protocol_fastpath.py`` checks that both agree bit for bit.
+nothing to report. ``tests/protocol/test_protocol_fastpath.py`` checks that both agree bit for bit.
 
 Pure: no I/O, no import of cpmctl.
 """

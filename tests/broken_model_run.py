@@ -1,4 +1,4 @@
-"""Helper of tests/test_broken_model.py, run as a subprocess: one closed-loop lock-step run of the
+"""Helper of tests/model/test_broken_model.py, run as a subprocess: one closed-loop lock-step run of the
 daemon's Controller against each plant engine, on a plant equal to the controller's model.
 
 ``--break-coriolis``: before any kernel that calls it is compiled, the Christoffel kernel

@@ -9,7 +9,7 @@ For ``--seconds`` it does all of these at once, then prints one JSON line of wha
   * a flood of big-integer lines: just under 4 KiB of 400-digit integers each, as fast as it can,
     plus 64 KiB lines of digits on fresh connections.
 
-Used by tools/attack_bench.py and tests/test_e2e_socket_attack.py. It never stops or resets the
+Used by tools/attack_bench.py and tests/e2e/test_e2e_socket_attack.py. It never stops or resets the
 arm itself; every request it sends is status or garbage.
 """
 

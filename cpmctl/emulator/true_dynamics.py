@@ -105,7 +105,7 @@ def _add_actuator_motion_terms(q, geo, g, dpi, Dk, dD, G):
     """dD[j+1] += D(q, dpi_j) and G[j+1] += V(q, dpi_j): the total derivatives through pi_act(q).
 
     The turret (link 1) turns only about the waist axis, its DH y axis, so its parameters enter
-    D only as D_11 += Iyy (tests/test_plant_dynamics.py checks this against the generated
+    D only as D_11 += Iyy (tests/emulator/test_plant_dynamics.py checks this against the generated
     kernel); the shoulder actuator, booked to the turret, needs no full D evaluation.
     """
     for j in range(3):

@@ -2,7 +2,7 @@
 with the e2e settings of e2e_helpers): a frozen shoulder encoder (``freeze_encoder``, undetected by
 the firmware) during a jog and during path following ends in a latched fault at 0 V within 1 s,
 naming the shoulder, with the TRUE shoulder (the emulator's status) inside its joint limits.
-The same in HOLD is tested lock-step (tests/test_motion_faults.py): in real time the hold has to
+The same in HOLD is tested lock-step (tests/runtime/test_motion_faults.py): in real time the hold has to
 be entered within the few ms between the freeze and the jog's own detection."""
 
 from __future__ import annotations

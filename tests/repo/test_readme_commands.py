@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def readme_block(heading: str) -> list[str]:
@@ -76,7 +76,7 @@ def test_readme_commands_run_from_a_fresh_directory(tmp_path):
             if r.returncode == 1:
                 assert r.stderr.startswith("cpmctl: error: ") and "socket" not in r.stderr, (cmd, r.stderr)
         assert sorted(p.name for p in (work / "config").iterdir()) == sorted(
-            p.name for p in (Path(__file__).parents[1] / "config").glob("*.yaml"))  # every shipped file
+            p.name for p in (Path(__file__).parents[2] / "config").glob("*.yaml"))  # every shipped file
     finally:
         for p in reversed(background):
             if p.poll() is None:

@@ -94,7 +94,7 @@ def test_a_tiny_move_is_short_and_still_within_the_bounds(control):
 
 
 # Following error and stall relaxed: the double's arm never moves, so any approach against it is a
-# stall and a growing following error by construction (tests/test_motion_faults.py tests those).
+# stall and a growing following error by construction (tests/runtime/test_motion_faults.py tests those).
 RELAXED = RuntimeSections(safety=SafetyConfig(stall_time=30.0, following_error_min=10.0))
 
 

@@ -22,7 +22,7 @@ from cpmctl.cli import emulator_cmd
 def test_a_bad_placement_argument_is_a_usage_error_naming_it(flag, value, text):
     r = subprocess.run([sys.executable, "-m", "cpmctl", "emulator", "--config", "config/emulator.yaml",
                         "--link", "/tmp/never-created.tty", flag, value], capture_output=True, text=True,
-                       cwd=os.path.dirname(os.path.dirname(__file__)), timeout=60)
+                       cwd=os.path.dirname(os.path.dirname(os.path.dirname(__file__))), timeout=60)
     assert r.returncode == 2 and f"argument {flag}: {text}" in r.stderr and "Traceback" not in r.stderr
 
 

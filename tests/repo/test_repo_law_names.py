@@ -20,7 +20,7 @@ from __future__ import annotations
 import ast
 import pathlib
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 LAYERS = ("cpmctl/runtime", "cpmctl/cli", "cpmctl/config")
 LAW_NAMES = frozenset({"robust", "state_feedback", "state-feedback", "pid"})
 MAX_FILES = 1

@@ -17,7 +17,7 @@ from cpmctl.config.control import load_control
 from cpmctl.config.shipped import NAMES, default_config, shipped_path, write_copies
 from cpmctl.errors import CommandError
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_shipped_copies_are_the_repository_configs():

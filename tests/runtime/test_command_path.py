@@ -117,7 +117,7 @@ def lockstep_daemon(control):
     fw = FirmwareDouble(reading_of(control.model, Q0))
     fw.open()
     # stall and following error relaxed: the double's arm never moves, so driving it is a stall by
-    # construction (tests/test_motion_faults.py tests those checks)
+    # construction (tests/runtime/test_motion_faults.py tests those checks)
     rt = RuntimeSections(safety=SafetyConfig(stall_time=30.0, following_error_min=10.0))
     ctl = Controller(control, rt, fw)
     ctl.handshake(sleep=lambda s: None)

@@ -23,7 +23,7 @@ from cpmctl.foxglove import frames as F  # noqa: E402
 from cpmctl.foxglove.bridge import StatusTranslator, load_scene_config  # noqa: E402
 from cpmctl.foxglove.channels import SCHEMAS, TOPIC_LOG, TOPIC_TF, Publisher  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "controller.yaml")
 ENCODINGS = {"foxglove.FrameTransforms": "protobuf", "foxglove.SceneUpdate": "protobuf",
              "foxglove.JointStates": "protobuf", "foxglove.Log": "protobuf"}

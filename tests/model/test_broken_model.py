@@ -19,7 +19,7 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-HELPER = os.path.join(os.path.dirname(__file__), "broken_model_run.py")
+HELPER = os.path.join(os.path.dirname(os.path.dirname(__file__)), "broken_model_run.py")
 
 
 def closed_loop(tmp, broken: bool) -> dict:

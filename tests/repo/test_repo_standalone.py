@@ -19,7 +19,7 @@ import subprocess
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 # Written split so that this file does not match itself.
 OUTSIDE = ("/work/" + "shared", "shared/" + "design", "shared/" + "paper", "MODEL_" + "NOTES",
            "robust_path_following" + ".txt")

@@ -12,7 +12,7 @@ import yaml
 from cpmctl.config import load_robot
 from cpmctl.errors import ConfigError
 
-GOOD = Path(__file__).resolve().parent.parent / "config" / "cpm.yaml"
+GOOD = Path(__file__).resolve().parents[2] / "config" / "cpm.yaml"
 
 
 def good_data():

@@ -29,7 +29,7 @@ from sympy.polys.rings import ring
 from cpmctl.model import layout as L
 from cpmctl.model import rigid_body as rb
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 G0 = 9.81
 
 

@@ -39,7 +39,9 @@ def live(tmp_path_factory, repo):
     loop = FixedRateLoop(RATE, 0.0)
     ctl.timing = loop.timing
     path = str(tmp_path_factory.mktemp("sock") / "ctl.sock")
-    server = ControlServer(ctl, path, loop.stats).start()
+    # reply deadline 2 s, not the daemon's 0.5: on a loaded 2-core machine this test's loop thread
+    # can be held off longer (the deadline itself is tested in tests/runtime/test_command_path.py)
+    server = ControlServer(ctl, path, loop.stats, reply_timeout=2.0).start()
     lock = threading.Lock()  # the double's lists are read by the test thread
 
     def body(tm):

@@ -23,7 +23,7 @@ from cpmctl.runtime import record as rec  # noqa: E402
 from cpmctl.runtime.modes import Mode  # noqa: E402
 from cpmctl.runtime.supervisor import FaultCode  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 CONFIG = str(REPO / "config" / "controller.yaml")
 
 
