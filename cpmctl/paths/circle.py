@@ -32,6 +32,7 @@ from cpmctl.paths.layout import (
     PATH_OK,
     PATH_PROJECTION_UNDEFINED,
 )
+from cpmctl.paths.plane_frame import frame_coords_k
 
 # Below this rho_c / r the projection is treated as undefined (its gradient would exceed 1e12).
 _AXIS_EPS = 1e-12
@@ -45,16 +46,8 @@ def circle_eval_k(pp, y, yd, phi, grad, hphi, info):
     output and its velocity.
     """
     r = pp[C_RADIUS]
-    px = y[0] - pp[C_CENTRE]
-    py = y[1] - pp[C_CENTRE + 1]
-    pz = y[2] - pp[C_CENTRE + 2]
-    # y_c = Y^T (p - o_c) and yc' = Y^T p'
     f = C_FRAME
-    c1 = pp[f] * px + pp[f + 1] * py + pp[f + 2] * pz
-    c2 = pp[f + 3] * px + pp[f + 4] * py + pp[f + 5] * pz
-    c3 = pp[f + 6] * px + pp[f + 7] * py + pp[f + 8] * pz
-    d1 = pp[f] * yd[0] + pp[f + 1] * yd[1] + pp[f + 2] * yd[2]
-    d2 = pp[f + 3] * yd[0] + pp[f + 4] * yd[1] + pp[f + 5] * yd[2]
+    c1, c2, c3, d1, d2 = frame_coords_k(pp, C_CENTRE, f, y, yd)  # y_c = Y^T (p - o_c), yc' = Y^T p'
     rho2 = c1 * c1 + c2 * c2
     rho = math.sqrt(rho2)
 

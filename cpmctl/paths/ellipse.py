@@ -51,6 +51,7 @@ from cpmctl.paths.layout import (
     PATH_OK,
     PATH_PROJECTION_UNDEFINED,
 )
+from cpmctl.paths.plane_frame import frame_coords_k
 
 _AXIS_EPS = 1e-12  # below this rho_e the projection is treated as undefined (as the circle's)
 _ROOT_ITERS = 200  # bisection steps at most (it stops when the bracket stops shrinking, ~60)
@@ -150,15 +151,8 @@ def ellipse_eval_k(pp, y, yd, phi, grad, hphi, info):
     """
     a = pp[E_A]
     b = pp[E_B]
-    px = y[0] - pp[E_CENTRE]
-    py = y[1] - pp[E_CENTRE + 1]
-    pz = y[2] - pp[E_CENTRE + 2]
     f = E_FRAME
-    c1 = pp[f] * px + pp[f + 1] * py + pp[f + 2] * pz
-    c2 = pp[f + 3] * px + pp[f + 4] * py + pp[f + 5] * pz
-    c3 = pp[f + 6] * px + pp[f + 7] * py + pp[f + 8] * pz
-    d1 = pp[f] * yd[0] + pp[f + 1] * yd[1] + pp[f + 2] * yd[2]
-    d2 = pp[f + 3] * yd[0] + pp[f + 4] * yd[1] + pp[f + 5] * yd[2]
+    c1, c2, c3, d1, d2 = frame_coords_k(pp, E_CENTRE, f, y, yd)  # y_c = Y^T (p - o_c), yc' = Y^T p'
     u = c1 / a
     v = c2 / b
     rho2 = u * u + v * v

@@ -15,7 +15,7 @@ import numpy as np
 
 import cpmctl.paths.layout as L
 from cpmctl.config.schema import each, gt, param
-from cpmctl.paths.spec import FrameSection, check_frame, check_section, path_error
+from cpmctl.paths.spec import FrameSection, check_placement, check_section, path_error
 
 MAX_ASPECT = 4.0  # max(a, b) / min(a, b): the arc-length series of E_NCOEF terms is exact to round-off
 _SAMPLES = 512  # samples of f(t) over [0, pi) for the series (exact for its first 255 harmonics)
@@ -46,17 +46,12 @@ class EllipsePath:
     kind = L.PATH_ELLIPSE
 
     def __post_init__(self) -> None:
-        c = np.asarray(self.centre, dtype=float)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise path_error(self.name, "centre", f"must be 3 finite numbers [m], got {self.centre!r}")
         ab = np.asarray(self.semi_axes, dtype=float)
         if ab.shape != (2,) or not np.all(np.isfinite(ab)) or np.any(ab <= 0):
             raise path_error(self.name, "semi_axes", f"must be two numbers > 0 m, got {self.semi_axes!r}")
         if ab.max() > MAX_ASPECT * ab.min():
             raise path_error(self.name, "semi_axes", f"aspect ratio {ab.max() / ab.min():.3g} exceeds {MAX_ASPECT:g}")
-        if not math.isfinite(self.psi):
-            raise path_error(self.name, "psi", f"must be finite, got {self.psi!r}")
-        check_frame(self.name, self.frame)
+        check_placement(self.name, self.centre, self.psi, self.frame)
         object.__setattr__(self, "_series", arc_series(float(ab[0]), float(ab[1])))
 
     @property

@@ -51,14 +51,9 @@ class CirclePath:
     kind = L.PATH_CIRCLE
 
     def __post_init__(self) -> None:
-        c = np.asarray(self.centre, dtype=float)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise path_error(self.name, "centre", f"must be 3 finite numbers [m], got {self.centre!r}")
         if not (isinstance(self.radius, (int, float)) and math.isfinite(self.radius) and self.radius > 0):
             raise path_error(self.name, "radius", f"must be > 0 m, got {self.radius!r}")
-        if not math.isfinite(self.psi):
-            raise path_error(self.name, "psi", f"must be finite, got {self.psi!r}")
-        check_frame(self.name, self.frame)
+        check_placement(self.name, self.centre, self.psi, self.frame)
 
     @property
     def period(self) -> float:
@@ -133,6 +128,16 @@ class CirclePath:
         Y = np.asarray(self.frame, dtype=float)
         th = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
         return np.asarray(self.centre, float) + self.radius * (np.cos(th)[:, None] * Y[0] + np.sin(th)[:, None] * Y[1])
+
+
+def check_placement(name: str, centre, psi: float, frame) -> None:
+    """The placement every planar path kind shares: the centre o_c, the pitch psi, the frame."""
+    c = np.asarray(centre, dtype=float)
+    if c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise path_error(name, "centre", f"must be 3 finite numbers [m], got {centre!r}")
+    if not math.isfinite(psi):
+        raise path_error(name, "psi", f"must be finite, got {psi!r}")
+    check_frame(name, frame)
 
 
 def check_frame(name: str, frame) -> None:
