@@ -257,11 +257,3 @@ def current() -> dict:
         "rlimit_rtprio": _lim(resource.getrlimit(resource.RLIMIT_RTPRIO)[0]),
         "rlimit_memlock": _lim(resource.getrlimit(resource.RLIMIT_MEMLOCK)[0]),
     }
-
-
-def reset_to_normal() -> None:
-    """Back to SCHED_OTHER on the calling thread (always permitted), e.g. in a child process."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except OSError as err:  # not expected; never fatal
-        log.debug("could not reset scheduling: %s", err)
