@@ -15,7 +15,7 @@ import numpy as np
 
 import cpmctl.paths.layout as L
 from cpmctl.config.schema import each, gt, param
-from cpmctl.paths.spec import FrameSection, check_placement, check_section, path_error
+from cpmctl.paths.spec import FrameSection, check_placement, check_section, pack_placement, path_error
 
 MAX_ASPECT = 4.0  # max(a, b) / min(a, b): the arc-length series of E_NCOEF terms is exact to round-off
 _SAMPLES = 512  # samples of f(t) over [0, pi) for the series (exact for its first 255 harmonics)
@@ -74,12 +74,9 @@ class EllipsePath:
 
     def params(self) -> np.ndarray:
         """The packed parameter vector (ELLIPSE_LEN,) of :mod:`cpmctl.paths.layout`."""
-        pp = np.zeros(L.ELLIPSE_LEN)
-        pp[L.E_CENTRE : L.E_CENTRE + 3] = self.centre
-        pp[L.E_FRAME : L.E_FRAME + 9] = np.asarray(self.frame, dtype=float).reshape(9)
+        pp = pack_placement(L.ELLIPSE_LEN, L.E_CENTRE, L.E_FRAME, L.E_PSI, self.centre, self.frame, self.psi)
         pp[L.E_A] = self.a
         pp[L.E_B] = self.b
-        pp[L.E_PSI] = self.psi
         f0, g = self._series  # type: ignore[attr-defined]
         pp[L.E_F0] = f0
         pp[L.E_COEF : L.E_COEF + L.E_NCOEF] = g

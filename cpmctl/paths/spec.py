@@ -62,11 +62,8 @@ class CirclePath:
 
     def params(self) -> np.ndarray:
         """The packed parameter vector (CIRCLE_LEN,) of :mod:`cpmctl.paths.layout`."""
-        pp = np.zeros(L.CIRCLE_LEN)
-        pp[L.C_CENTRE : L.C_CENTRE + 3] = self.centre
-        pp[L.C_FRAME : L.C_FRAME + 9] = np.asarray(self.frame, dtype=float).reshape(9)
+        pp = pack_placement(L.CIRCLE_LEN, L.C_CENTRE, L.C_FRAME, L.C_PSI, self.centre, self.frame, self.psi)
         pp[L.C_RADIUS] = self.radius
-        pp[L.C_PSI] = self.psi
         return pp
 
     def point(self, arc: float) -> np.ndarray:
@@ -128,6 +125,16 @@ class CirclePath:
         Y = np.asarray(self.frame, dtype=float)
         th = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
         return np.asarray(self.centre, float) + self.radius * (np.cos(th)[:, None] * Y[0] + np.sin(th)[:, None] * Y[1])
+
+
+def pack_placement(length: int, centre_at: int, frame_at: int, psi_at: int, centre, frame, psi: float) -> np.ndarray:
+    """A path's packed parameter vector of ``length`` with its placement filled in: the centre
+    o_c, the frame (Y_c1, Y_c2, Y_c3 row after row) and the pitch psi at the given indices."""
+    pp = np.zeros(length)
+    pp[centre_at : centre_at + 3] = centre
+    pp[frame_at : frame_at + 9] = np.asarray(frame, dtype=float).reshape(9)
+    pp[psi_at] = psi
+    return pp
 
 
 def check_placement(name: str, centre, psi: float, frame) -> None:

@@ -28,15 +28,6 @@ log = logging.getLogger("cpmctl.spin")
 CLOCK_MONOTONIC = 1  # <linux/time.h>
 
 
-def python_spin(deadline_ns: int) -> int:
-    """Spin holding the GIL until ``time.monotonic_ns() >= deadline_ns``; returns that time."""
-    clock = time.monotonic_ns
-    now = clock()
-    while now < deadline_ns:
-        now = clock()
-    return now
-
-
 def gil_free_spin() -> Callable[[int], int] | None:
     """``spin(deadline_ns) -> now_ns`` that busy-waits without the GIL, or None if unavailable."""
     if not sys.platform.startswith("linux"):

@@ -14,7 +14,7 @@ from test_runtime_loop import FakeClock
 
 from cpmctl.errors import ConfigError
 from cpmctl.runtime.loop import FixedRateLoop
-from cpmctl.runtime.spin import gil_free_spin, python_spin
+from cpmctl.runtime.spin import gil_free_spin
 
 T = 1_000_000  # ns
 
@@ -87,8 +87,9 @@ def test_the_gil_free_spin_keeps_the_monotonic_clock_and_lets_another_thread_run
     now = spin(deadline)
     after = time.monotonic_ns()
     assert deadline <= now <= after  # the same clock as the loop's deadlines
-    # while this thread spins 50 ms in compiled code, another Python thread makes progress;
-    # under a Python spin it could only run when the spinning thread gives up the GIL
+    # While this thread spins 200 ms in compiled code, another Python thread keeps running. With a
+    # switch interval of 10 s, a spin that held the GIL would stop it for the whole 200 ms: the
+    # largest gap between its steps inside the window would be ~200 ms, not a scheduling blip.
     progress = []
     stop = threading.Event()
 
@@ -98,19 +99,18 @@ def test_the_gil_free_spin_keeps_the_monotonic_clock_and_lets_another_thread_run
 
     t = threading.Thread(target=other)
     old = sys.getswitchinterval()
-    sys.setswitchinterval(1.0)  # a Python spin would hold the GIL for the whole 50 ms
+    sys.setswitchinterval(10.0)
     try:
         t.start()
-        time.sleep(0.01)
+        while not progress:
+            time.sleep(0.001)
         start = time.monotonic_ns()
-        spin(start + 50_000_000)
-        n_free = sum(1 for p in list(progress) if p > start)
-        start = time.monotonic_ns()
-        python_spin(start + 50_000_000)
-        end = time.monotonic_ns()
-        n_python = sum(1 for p in list(progress) if start < p < end)
+        end = spin(start + 200_000_000)
     finally:
         stop.set()
         t.join()
         sys.setswitchinterval(old)
-    assert n_free > 1000 and n_python < n_free / 10
+    inside = [p for p in progress if start <= p <= end]
+    steps = [start, *inside, end]
+    largest_gap = max(b - a for a, b in zip(steps, steps[1:], strict=False))
+    assert len(inside) > 1000 and largest_gap < 100_000_000, (len(inside), largest_gap)
