@@ -2,7 +2,7 @@
 daemon's other thread (the control socket) runs at full speed between cycles instead of
 trading the GIL with the spinning loop every switch interval (docs/realtime.md, "The GIL").
 
-:func:`spin_until` reads CLOCK_MONOTONIC, the clock of ``time.monotonic_ns`` and of the loop's
+The spin of :func:`gil_free_spin` reads CLOCK_MONOTONIC, the clock of ``time.monotonic_ns`` and of the loop's
 deadlines, through libc's ``clock_gettime``. That is the vDSO, so there is no system call. The
 reading happens in a numba function compiled with ``nogil=True``. It is compiled when first
 asked for, not cached (numba cannot cache a function that calls through a ctypes pointer) and
