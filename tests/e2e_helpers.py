@@ -104,7 +104,15 @@ def status(sock: str) -> dict:
     return ipc.request(str(sock), {"cmd": "status"}, timeout=5.0)
 
 
+def sigint_default() -> None:
+    """In a child about to be interrupted: SIGINT back to its default. A non-interactive shell
+    starts a background job (`pytest ... &`) with SIGINT ignored, every child inherits that, and
+    Python then installs no KeyboardInterrupt handler: the test's Ctrl-C would never arrive."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _nice() -> None:
+    sigint_default()
     os.nice(10)  # a CLI start-up (~1 s of imports) must not starve the 1 kHz processes
 
 

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import pytest
-from e2e_helpers import CONFIG, PY, REPO, daemon_config
+from e2e_helpers import CONFIG, PY, REPO, daemon_config, sigint_default
 
 from cpmctl.cli.children import pid_running
 
@@ -86,6 +86,7 @@ def test_ctrl_c_on_a_terminal_stops_on_the_path_disables_and_cleans_up(tmp_path)
     if pid == 0:  # the child: the demo on a terminal of its own
         try:
             os.chdir(cwd)
+            sigint_default()
             os.execve(PY, [PY, "-m", "cpmctl", "demo", "--json"], env)
         finally:
             os._exit(127)
@@ -135,7 +136,8 @@ def _demo(cwd: Path, env: dict, *args: str, err_path: Path):
     if it is still running, whatever the test did."""
     with open(err_path, "w") as err:  # the child keeps its own copy
         p = subprocess.Popen([PY, "-m", "cpmctl", "demo", "--json", *args], cwd=cwd, env=env,
-                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err, text=True)
+                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err, text=True,
+                             preexec_fn=sigint_default)
     try:
         yield p
     finally:

@@ -32,7 +32,7 @@ def test_the_readme_blocks_are_found():
 
 @pytest.mark.slow
 def test_readme_commands_run_from_a_fresh_directory(tmp_path):
-    from e2e_helpers import START_TIMEOUT, status, wait_for
+    from e2e_helpers import START_TIMEOUT, sigint_default, status, wait_for
 
     work = tmp_path / "fresh"
     work.mkdir()
@@ -60,7 +60,7 @@ def test_readme_commands_run_from_a_fresh_directory(tmp_path):
                 continue
             if "--watch" in cmd:
                 p = subprocess.Popen(argv(cmd), cwd=work, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True)
+                                     text=True, preexec_fn=sigint_default)
                 try:
                     p.wait(3)
                 except subprocess.TimeoutExpired:
