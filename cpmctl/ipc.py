@@ -505,6 +505,8 @@ class JsonLineClient:
                 self._buf += chunk
         except TimeoutError:
             raise TransportError(f"{self.path}: no reply within {self.timeout:g} s") from None
+        except OSError as err:  # ECONNRESET, EPIPE: the server went away mid-request (e.g. it was killed)
+            raise TransportError(f"{self.path}: connection lost: {err.strerror or err}") from None
         line, _, self._buf = self._buf.partition(b"\n")
         return json.loads(line)
 

@@ -78,3 +78,30 @@ def test_refuses_to_replace_a_regular_file_or_a_live_server(tmp_path):
     with JsonLineServer(path, handler):
         with pytest.raises(TransportError, match="already serving"):
             JsonLineServer(path, handler).start()
+
+
+def test_a_server_that_resets_the_connection_mid_request_is_a_transport_error_naming_the_socket(tmp_path):
+    import socket as _socket
+    import threading as _threading
+
+    from cpmctl import ipc as _ipc
+    from cpmctl.errors import TransportError as _TransportError
+
+    path = str(tmp_path / "reset.sock")
+    srv = _socket.socket(_socket.AF_UNIX, _socket.SOCK_STREAM)
+    srv.bind(path)
+    srv.listen(1)
+
+    def reset_after_reading():
+        conn, _ = srv.accept()
+        conn.recv(10)  # the request is arriving; die without answering, as a killed daemon does: the
+        conn.close()  # unread rest makes the kernel reset the connection (ECONNRESET at the client)
+
+    t = _threading.Thread(target=reset_after_reading)
+    t.start()
+    try:
+        with pytest.raises(_TransportError, match=r"reset\.sock: connection lost: "):
+            _ipc.request(path, {"cmd": "status", "padding": "x" * 4096}, timeout=5.0)
+    finally:
+        t.join()
+        srv.close()
