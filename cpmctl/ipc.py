@@ -201,7 +201,8 @@ class JsonLineServer:
             time.sleep(min(wait, MAX_THROTTLE))
 
     def _wait_gate(self) -> None:
-        """Wait (without holding the GIL) while the real-time cycle runs, so this thread does not
+        """Wait (without holding the GIL) while the real-time cycle runs or is about to (the loop closes
+        the gate loop.quiet_us before each deadline), so this thread does not
         contend for the GIL inside the cycle: it runs in the gaps between cycles."""
         gate = self.gate
         if gate is not None and not gate.is_set():

@@ -70,11 +70,15 @@ def _ranged(text: str, lo: int, hi: int) -> int:
 
 
 def _nice(text: str) -> int:
-    return _ranged(text, -20, 19)
+    from cpmctl.runtime.rtsched import NICE_MAX, NICE_MIN
+
+    return _ranged(text, NICE_MIN, NICE_MAX)
 
 
 def _fifo(text: str) -> int:
-    return _ranged(text, 1, 99)
+    from cpmctl.runtime.rtsched import FIFO_PRIORITY_MAX, FIFO_PRIORITY_MIN
+
+    return _ranged(text, FIFO_PRIORITY_MIN, FIFO_PRIORITY_MAX)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -112,10 +116,8 @@ def _place_loop_thread(args: argparse.Namespace) -> str:
         return ""
     from cpmctl.runtime import rtsched
 
-    me = threading.get_native_id()
-    others = [t.native_id for t in threading.enumerate() if t.native_id not in (None, me)]
     report = rtsched.apply(bool(args.fifo), args.fifo or 80, args.cpus, nice=0 if args.fifo else args.nice,
-                           others=others, source="cpmctl emulator", key_prefix="emulator")
+                           others=rtsched.other_threads(), source="cpmctl emulator", key_prefix="emulator")
     for text in report.warnings:
         print(f"cpmctl emulator: warning: {text}", file=sys.stderr, flush=True)
     return f", loop thread: {', '.join(report.applied)}" if report.applied else ""

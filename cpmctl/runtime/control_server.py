@@ -4,7 +4,8 @@
 Nothing here can block the control loop, and no client can close the operator's path to
 ``stop`` / ``estop`` (connection cap with shedding, bounded output buffers, bounded parse cost,
 rate limits: :class:`cpmctl.ipc.JsonLineServer`, docs/control-socket.md):
-  * ``status`` is answered from the snapshot the loop publishes (~10 Hz, and after every command)
+  * ``status`` is answered from the copies the loop publishes (~10 Hz, and after every command;
+    the dict is built here, in the socket thread: Controller.snapshot)
     plus the loop statistics, both read without a lock, serialised at most every
     STATUS_REUSE_S and reused in between (a status flood costs a copy per request, not a build);
   * every other command is validated HERE, in the socket thread (a bad one gets
@@ -78,7 +79,7 @@ class ControlServer:
         return reply
 
     def status(self) -> dict:
-        snap = dict(self.controller.snapshot)  # the loop replaces the dict; it never mutates it
+        snap = self.controller.snapshot  # a new dict, built here from the loop's last capture
         if self.loop_stats is not None:
             snap["loop"] = self.loop_stats.status()
         if self.extra is not None:

@@ -141,9 +141,8 @@ class Daemon:
         self._open_telemetry(rt)
         r = rt.loop.realtime  # 5
         if r.sched_fifo or r.cpus or r.mlockall or r.nice:
-            me = threading.get_native_id()
-            others = [t.native_id for t in threading.enumerate() if t.native_id not in (None, me)]
-            self.rt_report = rtsched.apply(r.sched_fifo, r.priority, r.cpus, r.mlockall, r.nice, others=others,
+            self.rt_report = rtsched.apply(r.sched_fifo, r.priority, r.cpus, r.mlockall, r.nice,
+                                           others=rtsched.other_threads(),
                                            busy_fraction=rt.loop.spin_us * 1e-6 / rt.loop.period,
                                            source=self.config_path)
 

@@ -153,12 +153,12 @@ def apply(
     if isinstance(nice, bool) or not isinstance(nice, int) or not NICE_MIN <= nice <= NICE_MAX:
         raise ConfigError(source, f"{key}.nice", f"must be an integer in [{NICE_MIN}, {NICE_MAX}], got {nice!r}")
     sysc = _sys or _Syscalls()
-    cpu_set = parse_cpus(cpus, source=source, key=f"{key}.cpus", allowed=sysc.allowed_cpus()) if cpus else set()
+    allowed = sysc.allowed_cpus() if cpus else set()
+    cpu_set = parse_cpus(cpus, source=source, key=f"{key}.cpus", allowed=allowed) if cpus else set()
     report = RealtimeReport()
 
     if cpu_set:
         try:
-            allowed = sysc.allowed_cpus()
             if not cpu_set <= allowed:
                 missing = sorted(cpu_set - allowed)
                 raise OSError(errno.EINVAL, f"CPU {missing} not available (this process may use {sorted(allowed)})")
@@ -229,6 +229,12 @@ def apply(
     for text in report.warnings:
         log.warning("real-time: %s", text)
     return report
+
+
+def other_threads() -> list[int]:
+    """Native ids of this process's Python threads other than the calling one (``apply``'s ``others``)."""
+    me = threading.get_native_id()
+    return [t.native_id for t in threading.enumerate() if t.native_id not in (None, me)]
 
 
 def _moved(sysc: _Syscalls, tid: int, cpus: set[int]) -> bool:
