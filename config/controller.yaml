@@ -213,7 +213,16 @@ safety:
   #   2 mm stroke margin still holds;
   # - well above this VM's frequent 2-5 ms losses of a core (tools: stall-probe), which are
   #   not-ready blips, never faults, while idle.
-  stale_timeout: 0.02          # s
+  stale_timeout: 0.02          # s, at top speed
+  # ... and longer while the motors are driven slowly. Blind, a joint moves no faster than its
+  # motor's steady state at the voltage still applied (B d' = K u: a fraction |u| / 24 V of the
+  # top speed) or than it already moved. At the largest such fraction f over the joints the bound
+  # is stale_timeout / f, so the blind travel is never more than the 2 mm above; capped at 45 ms,
+  # below the 50 ms watchdog (the loader refuses more). Following a paper path (f ~0.1-0.3) that
+  # is 45 ms: this VM takes a single core away for up to ~25 ms now and then (stall-probe: cpu0
+  # max 22.5 ms, cpu1 23.7 ms in 120 s idle), and when that core is the emulator's, the
+  # firmware it stands for falls silent for that long, a stall the real MCU never has.
+  stale_timeout_max: 0.045     # s
   joint_limit_tolerance: 0.0   # rad: soft joint limits = cpm.yaml joint_limits widened by this
   stroke_margin: 0.002         # m: soft stroke limits = the stroke shrunk by this
   deviation_limit: 0.010       # m: following error on the transversal error at standstill ...

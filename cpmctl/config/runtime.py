@@ -116,7 +116,13 @@ class SafetyConfig:
     stale_timeout: float = param(
         unit="s", default=0.02, rule=gt(0.0),
         doc="encoder data older than this (the loop's own lateness not counted) is ENCODER_STALE while a mode "
-            "drives the motors, and not-ready while disabled; below transport.watchdog_timeout",
+            "drives the motors at full speed, and not-ready while disabled; below transport.watchdog_timeout",
+    )
+    stale_timeout_max: float = param(
+        unit="s", default=0.0, rule=ge(0.0),
+        doc="while the motors are driven at a fraction f of their top speed (the larger of |u| / voltage_limit "
+            "and |q'| / top speed, over the joints), the bound is stale_timeout / f, up to this: the blind "
+            "travel stays what stale_timeout at top speed allows; 0: stale_timeout at every speed",
     )
     joint_limit_tolerance: float = param(
         unit="rad", default=0.0, rule=ge(0.0), doc="soft joint limits = cpm.yaml joint_limits widened by this"
@@ -368,6 +374,11 @@ class RuntimeSections:
         if not st < wd:
             err("safety.stale_timeout", f"must be below transport.watchdog_timeout ({wd:g} s): a dead encoder "
                 f"link must stop the arm no later than the firmware stops a dead host, got {st:g}")
+        sm = self.safety.stale_timeout_max
+        if sm and not st <= sm < wd:
+            err("safety.stale_timeout_max", f"must be 0 (off) or in [safety.stale_timeout, transport.watchdog_timeout) "
+                f"= [{st:g}, {wd:g}) s: the stretched bound still stops a blind arm before the firmware would stop "
+                f"a dead host, got {sm:g}")
         if st < 2.0 * period:
             err("safety.stale_timeout", f"must be at least two loop periods ({2.0 * period:g} s): the answer to a "
                 f"command arrives in the next cycle, got {st:g}")

@@ -40,6 +40,7 @@ import time
 
 import numpy as np
 
+from cpmctl.config.physics import joint_top_speeds
 from cpmctl.config.runtime import RuntimeSections
 from cpmctl.control import layout as CL
 from cpmctl.errors import CommandError
@@ -113,7 +114,8 @@ class Controller(ModeActions):
         self.period = rt.loop.period
         self.modes = ModeMachine()
         self.est = Estimator(self.P, rt.estimator, self.period)
-        self.sup = Supervisor(rt.safety, self.P, model.joint_limits, self.period)
+        self.sup = Supervisor(rt.safety, self.P, model.joint_limits, self.period, voltage_limit=self.vlim,
+                              top_speeds=joint_top_speeds(model.params)[0])
         self.motion = MotionCheck(rt.safety, self.P)  # following error and stall, joint space
         self._pid_ref = np.zeros(4)  # TRAJECTORY: last q_ref of the PID, and its rate
         self._pid_qd_ref = np.zeros(4)
@@ -275,7 +277,7 @@ class Controller(ModeActions):
             f = sup.encoder_flags(fresh.encoder_fault, now)
             if f is not None:
                 self._fault(f)
-        f = sup.sample(r.sample_ok, now, r.gap, self.drives_motors)
+        f = sup.sample(r.sample_ok, now, r.gap, self.drives_motors, self.u, self.est.qd)  # u: still applied
         if f is not None:
             self._fault(f)
 

@@ -115,9 +115,15 @@ class FaultRecord:
 class Supervisor:
     """Stateful checks; each returns None or a FaultRecord."""
 
-    def __init__(self, cfg: SafetyConfig, P: np.ndarray, joint_limits: np.ndarray, period: float):
+    def __init__(self, cfg: SafetyConfig, P: np.ndarray, joint_limits: np.ndarray, period: float,
+                 voltage_limit: float = 24.0, top_speeds=None):
         self.cfg = cfg
         self.period = period
+        # the stale bound's drive fraction (sample): |u| / voltage_limit, |q'| / the joint's top speed
+        # at the voltage limit where it is slowest (cpmctl.config.physics.joint_top_speeds)
+        self.voltage_limit = float(voltage_limit)
+        self.top_speeds = None if top_speeds is None else np.asarray(top_speeds, dtype=float)
+        self.stale_limit = cfg.stale_timeout  # the bound the last stale cycle was judged against
         tol = cfg.joint_limit_tolerance
         self.q_lo = np.asarray(joint_limits, dtype=float)[:, 0] - tol
         self.q_hi = np.asarray(joint_limits, dtype=float)[:, 1] + tol
@@ -141,9 +147,9 @@ class Supervisor:
         self.max_stale_age = 0.0
 
     # --- encoder freshness --------------------------------------------------------------------
-    def sample(self, fresh: bool, now: float, gap: float, driving: bool) -> FaultRecord | None:
+    def sample(self, fresh: bool, now: float, gap: float, driving: bool, u=None, qd=None) -> FaultRecord | None:
         """Age the encoder data by the time since the last fresh sample, judged against
-        ``safety.stale_timeout``.
+        ``safety.stale_timeout`` scaled by how fast the motors are driven (:meth:`stale_bound`).
 
         ``gap`` [s] is this cycle's ``now`` minus the previous cycle's. The firmware answers each
         voltage command, so in one cycle the encoder had one period to deliver: a gap longer than
@@ -167,6 +173,10 @@ class Supervisor:
         limit = self.cfg.stale_timeout
         if self.stale_age < limit - 1e-9:
             return None
+        if driving:
+            limit = self.stale_limit = self.stale_bound(u, qd)
+            if self.stale_age < limit - 1e-9:
+                return None
         own = self.stale_wall - self.stale_age
         why = (f"no fresh encoder data for {self.stale_age * 1e3:.1f} ms (limit {limit * 1e3:g} ms)"
                + (f"; {own * 1e3:.1f} ms more of the gap was the control loop's own lateness" if own > 1e-6 else ""))
@@ -174,6 +184,24 @@ class Supervisor:
             return FaultRecord(FaultCode.ENCODER_STALE, why, now)
         self.not_ready = why
         return None
+
+    def stale_bound(self, u, qd) -> float:
+        """The stale bound [s] while driving with the last command ``u`` [V] and velocity estimate
+        ``qd`` [rad/s] (docs/fault-policy.md, "ENCODER_STALE").
+
+        Blind, a joint moves at most as fast as its motor's steady state at the applied voltage
+        ((13): B d' = K u, a fraction |u| / V of the top speed) or as it already moved, whichever
+        is faster. With f the largest of these fractions over the joints, the data may be
+        stale_timeout / f old before the blind travel exceeds what stale_timeout at top speed
+        allows (2 mm of stroke in 20 ms), capped at stale_timeout_max (below the watchdog)."""
+        cfg = self.cfg
+        base, cap = cfg.stale_timeout, cfg.stale_timeout_max
+        if cap <= base or u is None:
+            return base
+        f = float(np.max(np.abs(u))) / self.voltage_limit
+        if qd is not None and self.top_speeds is not None:
+            f = max(f, float(np.max(np.abs(qd) / self.top_speeds)))
+        return cap if f * cap <= base else base / f
 
     # --- soft limits ----------------------------------------------------------------------------
     def allow_from(self, q: np.ndarray, d: np.ndarray) -> None:

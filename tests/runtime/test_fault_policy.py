@@ -5,6 +5,7 @@ blamed on the encoder; LOOP_OVERRUN counts late cycles, not skipped periods."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from test_runtime_controller import Q0, FirmwareDouble, reading_of
 from test_runtime_loop import FakeClock
@@ -120,6 +121,74 @@ def test_a_self_inflicted_gap_is_named_in_the_stale_reason(rig):
     run(19)  # ... and then the encoder stays silent for the whole bound
     assert ctl.faults[0].code.name == "ENCODER_STALE"
     assert "20.0 ms (limit 20 ms)" in ctl.faults[0].reason and "29.0 ms more" in ctl.faults[0].reason
+
+
+# --- the stale bound scales with the drive (safety.stale_timeout_max) -----------------------------
+def _stretching_supervisor(control):
+    from cpmctl.config.physics import joint_top_speeds
+    from cpmctl.config.runtime import SafetyConfig
+    from cpmctl.runtime.supervisor import Supervisor
+
+    m = control.model
+    top = joint_top_speeds(m.params)[0]
+    cfg = SafetyConfig(stale_timeout=0.020, stale_timeout_max=0.045)
+    return Supervisor(cfg, m.P, m.joint_limits, T, voltage_limit=m.voltage_limit, top_speeds=top), top
+
+
+def test_the_stale_bound_keeps_the_blind_travel_of_the_base_bound_at_top_speed(control):
+    """Blind travel = speed x age. At a fraction f of the top speed the bound is 20 ms / f, so
+    f x top x bound = top x 20 ms: the same travel as 20 ms at full speed, up to the 45 ms cap."""
+    sup, top = _stretching_supervisor(control)
+    V = control.model.voltage_limit
+    z = np.zeros(4)
+    assert sup.stale_bound(np.array([0.0, V, 0.0, 0.0]), z) == pytest.approx(0.020)  # full voltage
+    assert sup.stale_bound(np.array([0.0, 0.0, -V / 2, 0.0]), z) == pytest.approx(0.040)  # half: twice as long
+    assert sup.stale_bound(np.array([V / 8, 0.0, 0.0, 0.0]), z) == pytest.approx(0.045)  # slow: the cap
+    # a joint already moving fast counts even with little voltage (e.g. under gravity)
+    qd = np.zeros(4)
+    qd[1] = 0.8 * top[1]
+    assert sup.stale_bound(np.full(4, 0.1), qd) == pytest.approx(0.020 / 0.8)
+    for f in (0.3, 0.5, 0.9, 1.0):  # the travel at the bound never exceeds the base bound's
+        u = np.array([0.0, f * V, 0.0, 0.0])
+        assert f * sup.stale_bound(u, z) <= 0.020 + 1e-12
+
+
+def test_stale_while_driving_slowly_faults_at_the_stretched_bound_and_at_full_voltage_at_the_base(control):
+    sup, _ = _stretching_supervisor(control)
+    V = control.model.voltage_limit
+
+    def cycles_to_fault(u):
+        sup.sample(True, 0.0, T, True, u, np.zeros(4))
+        for k in range(1, 100):
+            f = sup.sample(False, k * T, T, True, u, np.zeros(4))
+            if f is not None:
+                return k, f
+        return None, None
+
+    k, f = cycles_to_fault(np.array([V, 0.0, 0.0, 0.0]))
+    assert k == 20 and f.code.name == "ENCODER_STALE" and "(limit 20 ms)" in f.reason
+    k, f = cycles_to_fault(np.array([0.0, 3.0, 0.0, 0.0]))
+    assert k == 45 and "(limit 45 ms)" in f.reason
+    # while DISABLED (0 V) the base bound makes the daemon not ready, as before
+    sup.sample(True, 0.0, T, False, np.zeros(4), np.zeros(4))
+    for k in range(1, 21):
+        assert sup.sample(False, k * T, T, False, np.zeros(4), np.zeros(4)) is None
+    assert sup.not_ready and "limit 20 ms" in sup.not_ready
+
+
+def test_the_stretched_bound_stays_below_the_firmware_watchdog(tmp_path, repo):
+    from cpmctl.config.controller import load_controller
+    from cpmctl.errors import ConfigError
+
+    text = (repo / "config" / "controller.yaml").read_text()
+    assert "stale_timeout_max: 0.045" in text
+    for cfg in repo.glob("config/*.yaml"):
+        (tmp_path / cfg.name).write_text(cfg.read_text())
+    bad = tmp_path / "controller.yaml"
+    bad.write_text(text.replace("stale_timeout_max: 0.045", "stale_timeout_max: 0.05"))
+    with pytest.raises(ConfigError) as e:
+        load_controller(str(bad))
+    assert "safety.stale_timeout_max" in str(e.value) and "watchdog" in str(e.value)
 
 
 def _late_counts(work_ns, wake_delay):

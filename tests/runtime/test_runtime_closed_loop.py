@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from cpmctl.config.control import load_control
+from cpmctl.config.physics import joint_top_speeds
 from cpmctl.config.controller import load_controller
 from cpmctl.config.emulator import FaultSpec, load_emulator
 from cpmctl.config.runtime import runtime_sections
@@ -93,9 +94,17 @@ def test_cable_pull_faults_with_zero_volts_and_a_dump_then_reset_and_start_again
     run(1.0)
     cycle0 = ctl.cycles
     emu.inject(FaultSpec(kind="silent", at_cycle=0, count=300))
-    modes = run(0.05, lambda: ctl.modes.mode)
+    seen = run(0.05, lambda: (ctl.modes.mode, ctl.u.copy()))
+    modes = [m for m, _ in seen]
     first = modes.index(Mode.FAULT)
-    assert (first + 1) * ctl.period <= ctl.rt.safety.stale_timeout + ctl.period  # FAULT at the configured age
+    # FAULT at the configured age, stretched by the drive fraction of the voltage still applied
+    # (the last command before the fault; the estimate froze at the pull)
+    safety = ctl.rt.safety
+    f = max(float(np.max(np.abs(seen[first - 1][1]))) / ctl.vlim,
+            float(np.max(np.abs(ctl.est.qd) / np.array(joint_top_speeds(ctl.model.params)[0]))))
+    limit = min(safety.stale_timeout_max, safety.stale_timeout / f)
+    assert safety.stale_timeout < limit < safety.stale_timeout_max  # following Fig. 3 at 0.1 m/s: stretched
+    assert limit - 1e-9 <= (first + 1) * ctl.period <= limit + 2 * ctl.period
     assert ctl.faults[0].code.name == "ENCODER_STALE"
     assert np.all(ctl.u == 0.0)
     assert ctl.cycles - cycle0 == 50
