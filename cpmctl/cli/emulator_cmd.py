@@ -99,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
             where = f"{args.link} -> {server.slave_path}" if server.slave_path else f"channel {args.link}"
             sock = f", status socket {socket_path}" if socket_path else ""
             placed = _place_loop_thread(args)
+            from cpmctl.runtime import rtsched
+
+            rtsched.freeze_heap()  # no full collection of the start-up heap while serving
             print(f"cpmctl emulator: ready: {args.transport} on {where}{sock}, clock {args.clock}, "
                   f"scenario {args.config}{placed}", file=sys.stderr, flush=True)
             server.serve(stop)

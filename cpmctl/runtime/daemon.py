@@ -21,7 +21,6 @@ DISABLE, then exit 0. An exception inside a cycle sends 0 V + DISABLE and exits 
 from __future__ import annotations
 
 import dataclasses
-import gc
 import logging
 import os
 import signal
@@ -184,8 +183,7 @@ class Daemon:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(sig, self._on_signal)
             sys.setswitchinterval(SWITCH_INTERVAL)
-            gc.collect()
-            gc.freeze()  # start-up objects never need scanning again
+            rtsched.freeze_heap()  # start-up objects never need scanning again
             wd = sdnotify.watchdog_interval()
             self.pinger = sdnotify.WatchdogPinger(self.notifier, wd)
             self.notifier.ready(self._status_line())

@@ -20,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import errno
+import gc
 import logging
 import os
 import platform
@@ -229,6 +230,18 @@ def apply(
     for text in report.warnings:
         log.warning("real-time: %s", text)
     return report
+
+
+def freeze_heap() -> int:
+    """Collect once, then move every object alive now out of the collector's reach
+    (``gc.freeze``). Called once a real-time process has started up, before its loop: a full
+    collection then scans only what was allocated since, instead of the whole start-up heap
+    (numba's dispatchers, numpy, python-can: ~10^5 objects). Unfrozen, the emulator's occasional
+    full collection took 109 ms (measured over slcan), a silence the daemon rightly judged as
+    ENCODER_STALE. Returns the number of objects frozen."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
 
 
 def other_threads() -> list[int]:

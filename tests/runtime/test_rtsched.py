@@ -183,3 +183,24 @@ def test_the_real_nice_call_sets_this_thread_only():
     t.join()
     assert seen["worker"] == 19
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == mine  # this thread's is unchanged
+
+
+def test_freeze_heap_takes_the_start_up_heap_out_of_every_later_collection():
+    """After freeze_heap, a full collection scans only what was allocated since: the objects alive
+    at the freeze are in no generation (gc.get_objects() does not list them) and stay alive."""
+    import gc
+
+    class Node:
+        pass
+
+    keep = [Node() for _ in range(1000)]
+    assert any(o is keep for o in gc.get_objects())
+    try:
+        n = rtsched.freeze_heap()
+        assert n == gc.get_freeze_count() and n >= 1000
+        assert not any(o is keep for o in gc.get_objects())  # out of the collector's reach
+        later = [Node()]
+        gc.collect()
+        assert any(o is later for o in gc.get_objects()) and len(keep) == 1000
+    finally:
+        gc.unfreeze()
