@@ -113,14 +113,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _place_loop_thread(args: argparse.Namespace) -> str:
-    """Apply --cpus / --nice / --fifo to this (the serving) thread; the socket thread moves off
-    its CPU. Returns the start-up line's note; refusals are printed as warnings."""
+    """Apply --cpus / --nice / --fifo to this (the serving) thread; the process's other threads
+    (the status socket's) go to the same CPUs, at their own priority, so that a GIL they hold
+    is never stuck behind the daemon's busy-waiting loop on its CPU (docs/realtime.md). Returns
+    the start-up line's note; refusals are printed as warnings."""
     if not (args.cpus or args.nice or args.fifo):
         return ""
     from cpmctl.runtime import rtsched
 
     report = rtsched.apply(bool(args.fifo), args.fifo or 80, args.cpus, nice=0 if args.fifo else args.nice,
-                           others=rtsched.other_threads(), source="cpmctl emulator", key_prefix="emulator")
+                           others=rtsched.other_tasks(), others_follow=True, source="cpmctl emulator",
+                           key_prefix="emulator")
     for text in report.warnings:
         print(f"cpmctl emulator: warning: {text}", file=sys.stderr, flush=True)
     return f", loop thread: {', '.join(report.applied)}" if report.applied else ""

@@ -119,6 +119,7 @@ def apply(
     nice: int = 0,
     *,
     others: Iterable[int] = (),
+    others_follow: bool = False,
     busy_fraction: float = 0.0,
     source: str = "realtime",
     key_prefix: str = "loop.realtime",
@@ -130,7 +131,11 @@ def apply(
     (see :func:`parse_cpus`; empty = unchanged), ``mlockall``, ``nice`` (-20..19, the thread's
     nice level under normal scheduling; ignored with SCHED_FIFO, which is above every nice level).
     ``others``: the native ids of the process's other threads (the socket thread): with ``cpus``
-    they are moved to the remaining CPUs, so that the CPU of the loop is the loop's alone.
+    they are moved to the remaining CPUs, so that the CPU of the loop is the loop's alone; with
+    ``others_follow`` they are pinned to the loop's CPUs instead (``cpmctl emulator``: a thread of
+    the process that holds the GIL on a CPU where another process's loop busy-waits at a higher
+    priority waits there for its turn, and the GIL, with it, for tens of milliseconds; on its own
+    process's CPU it runs as soon as the GIL's owner blocks, docs/realtime.md).
     ``busy_fraction``: the share of
     each period the loop busy-waits (loop.spin_us / period); a SCHED_FIFO thread that spins
     close to the kernel's real-time share (sched_rt_runtime_us / sched_rt_period_us) is stopped
@@ -165,10 +170,15 @@ def apply(
                 raise OSError(errno.EINVAL, f"CPU {missing} not available (this process may use {sorted(allowed)})")
             sysc.set_affinity(cpu_set)
             report.applied.append(f"affinity {sorted(cpu_set)}")
-            rest = allowed - cpu_set
-            moved = [tid for tid in others if rest and _moved(sysc, tid, rest)]
-            if moved:
-                report.applied.append(f"{len(moved)} other thread(s) kept off it, on {sorted(rest)}")
+            if others_follow:
+                moved = [tid for tid in others if _moved(sysc, tid, cpu_set)]
+                if moved:
+                    report.applied.append(f"{len(moved)} other thread(s) with it")
+            else:
+                rest = allowed - cpu_set
+                moved = [tid for tid in others if rest and _moved(sysc, tid, rest)]
+                if moved:
+                    report.applied.append(f"{len(moved)} other thread(s) kept off it, on {sorted(rest)}")
         except OSError as err:
             report.warnings.append(f"CPU affinity {sorted(cpu_set)} not applied: {err.strerror or err}")
 
@@ -248,6 +258,16 @@ def other_threads() -> list[int]:
     """Native ids of this process's Python threads other than the calling one (``apply``'s ``others``)."""
     me = threading.get_native_id()
     return [t.native_id for t in threading.enumerate() if t.native_id not in (None, me)]
+
+
+def other_tasks() -> list[int]:
+    """Native ids of every thread of this process but the calling one, Python's or a library's
+    (``/proc/self/task``; on a system without it, :func:`other_threads`)."""
+    me = threading.get_native_id()
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task") if int(t) != me]
+    except OSError:
+        return other_threads()
 
 
 def _moved(sysc: _Syscalls, tid: int, cpus: set[int]) -> bool:

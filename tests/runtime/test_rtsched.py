@@ -141,6 +141,33 @@ def test_the_loop_cpu_is_its_own_the_other_threads_move_to_the_rest():
     assert report.ok and "2 other thread(s) kept off it, on [0, 1]" in report.applied
 
 
+def test_the_emulators_other_threads_follow_its_loop_to_its_cpu():
+    k = FakeKernel(allowed=(0, 1))
+    report = rtsched.apply(cpus="first", others=[101, 102], others_follow=True, _sys=k)
+    assert k.calls == [("affinity", (0,)), ("affinity_of", 101, (0,)), ("affinity_of", 102, (0,))]
+    assert report.ok and "2 other thread(s) with it" in report.applied
+
+
+def test_other_tasks_lists_every_thread_of_the_process_but_the_caller():
+    import threading
+
+    started, stop = threading.Event(), threading.Event()
+
+    def worker():
+        started.set()
+        stop.wait(5.0)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    try:
+        started.wait(5.0)
+        tasks = rtsched.other_tasks()
+        assert t.native_id in tasks and threading.get_native_id() not in tasks
+    finally:
+        stop.set()
+        t.join()
+
+
 def test_on_one_cpu_the_other_threads_stay_where_they_are():
     k = FakeKernel(allowed=(0,))
     report = rtsched.apply(cpus="last", others=[101], _sys=k)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from cpmctl.config.control import load_control
-from cpmctl.config.physics import joint_top_speeds
 from cpmctl.config.controller import load_controller
 from cpmctl.config.emulator import FaultSpec, load_emulator
+from cpmctl.config.physics import joint_top_speeds
 from cpmctl.config.runtime import runtime_sections
 from cpmctl.emulator.inprocess import InProcessEmulator
 from cpmctl.runtime.controller import Controller
