@@ -158,13 +158,19 @@ loop:
   gil_free_spin: true
   quiet_us: 300.0
   # LOOP_OVERRUN protects against a loop that can no longer keep its rate (a cycle that takes
-  # longer than the period, again and again): the sampled-data laws and the 50 Hz velocity filter
-  # are tuned for 1 kHz. It counts consecutive CYCLES that missed a deadline, each once however
-  # many periods it skipped: one 100 ms host stall is one late wake, not 100 overruns (a stall
-  # longer than transport.watchdog_timeout trips the firmware's watchdog: 0 V, latched WATCHDOG).
-  # 20 late cycles in a row is >= 40 ms at half the rate or worse; the host's 2-5 ms hiccups are
-  # single late cycles followed by on-time ones. Checked only while a mode drives the motors.
-  max_consecutive_misses: 20
+  # longer than the period, again and again). It counts consecutive CYCLES that missed a
+  # deadline, each once however many periods it skipped: one 100 ms host stall is one late wake,
+  # not 100 overruns (a stall longer than transport.watchdog_timeout trips the firmware's
+  # watchdog: 0 V, latched WATCHDOG). A late cycle skips the next deadline, so a run of them is
+  # the loop at half its rate or less. What that costs, derived: every law and the velocity
+  # filter use the measured dt (the filter is the exact first-order discretisation, stable for
+  # any dt), so a slower loop adds only the sample-and-hold lag w T / 2: 0.02 rad (1.1 deg) at
+  # the hold servo's 20 rad/s and 500 Hz, 0.1 rad at 100 Hz. The outcome is judged meanwhile by
+  # the following-error, stall and path-deviation checks. 100 late cycles in a row is >= 200 ms
+  # at <= 500 Hz: a computer that cannot do the job, not a hiccup. (20, the earlier value, was hit
+  # on the 2-core VM by a 40 ms slow spell over slcan while the arm followed Fig. 3 to 0.39 mm.)
+  # Checked only while a mode drives the motors.
+  max_consecutive_misses: 100
   # Where and how the loop thread runs (docs/realtime.md). The loop thread takes the LAST CPU this
   # process may use and the daemon's other threads (the control socket) move off it; at nice -10
   # nothing of normal priority takes that CPU from it while it works. `cpmctl emulator` takes the

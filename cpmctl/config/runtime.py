@@ -68,7 +68,7 @@ class LoopConfig:
         default=True, doc="busy-wait in compiled code without the GIL (cpmctl/runtime/spin.py); false: spin in Python",
     )
     max_consecutive_misses: int = param(
-        default=20, rule=ge(1),
+        default=100, rule=ge(1),
         doc="FAULT (LOOP_OVERRUN) after this many consecutive cycles that missed their deadline, each counted "
             "once however many periods it skipped",
     )

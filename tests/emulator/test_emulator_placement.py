@@ -51,7 +51,8 @@ def test_the_default_placement_pins_the_serving_thread_and_raises_its_priority_i
         assert seen["cpus"] == {allowed[0]} and f"affinity [{allowed[0]}]" in seen["note"]
         if os.geteuid() == 0:  # lowering a nice level needs the privilege
             assert seen["nice"] == emulator_cmd.DEFAULT_NICE and "nice -10" in seen["note"]
-        # the process's other threads (here: the test's own) moved off the serving thread's CPU
-        assert os.sched_getaffinity(0) == (set(allowed[1:]) or set(allowed))
+        # the process's other threads (here: the test's own) follow it to its CPU: a thread that
+        # shares its GIL is never stuck behind the daemon's busy-wait on another CPU
+        assert os.sched_getaffinity(0) == {allowed[0]} and "other thread(s) with it" in seen["note"]
     finally:
         os.sched_setaffinity(0, allowed)
