@@ -155,7 +155,7 @@ def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     # the loop here really misses 20 deadlines in a row now and then (other work on 2 cores, no
     # spin): LOOP_OVERRUN itself is tested on a fake clock (test_fault_policy, test_runtime_controller)
     data["loop"]["max_consecutive_misses"] = 1000
-    # other agents deschedule the emulator ALONE for 30-110 ms here (real firmware never stalls);
+    # other agents deschedule the emulator ALONE for tens of ms here (real firmware never stalls);
     # the daemon's own stalls are already not blamed on the encoder, so only that needs room
     data["safety"]["stale_timeout"] = 0.2
     data["transport"]["watchdog_timeout"] = 0.5  # stays above stale_timeout, as the loader requires
