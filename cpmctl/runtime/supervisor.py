@@ -116,14 +116,14 @@ class Supervisor:
     """Stateful checks; each returns None or a FaultRecord."""
 
     def __init__(self, cfg: SafetyConfig, P: np.ndarray, joint_limits: np.ndarray, period: float,
-                 voltage_limit: float = 24.0, top_speeds=None):
+                 voltage_limit: float | None = None, top_speeds=None):
         self.cfg = cfg
         self.period = period
-        # the stale bound's drive fraction (sample): |u| / voltage_limit, |q'| / the joint's top speed
-        # at the voltage limit where it is slowest (cpmctl.config.physics.joint_top_speeds)
-        self.voltage_limit = float(voltage_limit)
+        # the stale bound's drive fraction (stale_bound): |u| / voltage_limit, |q'| / the joint's top
+        # speed at the voltage limit where it is slowest (cpmctl.config.physics.joint_top_speeds);
+        # without them the bound is stale_timeout at every speed
+        self.voltage_limit = voltage_limit
         self.top_speeds = None if top_speeds is None else np.asarray(top_speeds, dtype=float)
-        self.stale_limit = cfg.stale_timeout  # the bound the last stale cycle was judged against
         tol = cfg.joint_limit_tolerance
         self.q_lo = np.asarray(joint_limits, dtype=float)[:, 0] - tol
         self.q_hi = np.asarray(joint_limits, dtype=float)[:, 1] + tol
@@ -174,7 +174,7 @@ class Supervisor:
         if self.stale_age < limit - 1e-9:
             return None
         if driving:
-            limit = self.stale_limit = self.stale_bound(u, qd)
+            limit = self.stale_bound(u, qd)
             if self.stale_age < limit - 1e-9:
                 return None
         own = self.stale_wall - self.stale_age
@@ -187,7 +187,7 @@ class Supervisor:
 
     def stale_bound(self, u, qd) -> float:
         """The stale bound [s] while driving with the last command ``u`` [V] and velocity estimate
-        ``qd`` [rad/s] (docs/fault-policy.md, "ENCODER_STALE").
+        ``qd`` [rad/s] (docs/fault-policy.md, "The stale bound and the drive").
 
         Blind, a joint moves at most as fast as its motor's steady state at the applied voltage
         ((13): B d' = K u, a fraction |u| / V of the top speed) or as it already moved, whichever
@@ -196,7 +196,7 @@ class Supervisor:
         allows (2 mm of stroke in 20 ms), capped at stale_timeout_max (below the watchdog)."""
         cfg = self.cfg
         base, cap = cfg.stale_timeout, cfg.stale_timeout_max
-        if cap <= base or u is None:
+        if cap <= base or u is None or self.voltage_limit is None:
             return base
         f = float(np.max(np.abs(u))) / self.voltage_limit
         if qd is not None and self.top_speeds is not None:
