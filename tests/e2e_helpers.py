@@ -158,6 +158,7 @@ def daemon_config(tmp: Path, name: str = "controller", **sections) -> str:
     # other agents deschedule the emulator ALONE for tens of ms here (real firmware never stalls);
     # the daemon's own stalls are already not blamed on the encoder, so only that needs room
     data["safety"]["stale_timeout"] = 0.2
+    data["safety"]["stale_timeout_max"] = 0.0  # that relaxed bound is flat: no stretch beyond it
     data["transport"]["watchdog_timeout"] = 0.5  # stays above stale_timeout, as the loader requires
     # A descheduled real-time emulator shares the periods it missed out among the commands it
     # finds queued (one period each), but when the daemon was descheduled too, the commands it
