@@ -170,15 +170,11 @@ def apply(
                 raise OSError(errno.EINVAL, f"CPU {missing} not available (this process may use {sorted(allowed)})")
             sysc.set_affinity(cpu_set)
             report.applied.append(f"affinity {sorted(cpu_set)}")
-            if others_follow:
-                moved = [tid for tid in others if _moved(sysc, tid, cpu_set)]
-                if moved:
-                    report.applied.append(f"{len(moved)} other thread(s) with it")
-            else:
-                rest = allowed - cpu_set
-                moved = [tid for tid in others if rest and _moved(sysc, tid, rest)]
-                if moved:
-                    report.applied.append(f"{len(moved)} other thread(s) kept off it, on {sorted(rest)}")
+            target = cpu_set if others_follow else allowed - cpu_set  # empty on one CPU: left alone
+            moved = [tid for tid in others if target and _moved(sysc, tid, target)]
+            if moved:
+                report.applied.append(f"{len(moved)} other thread(s) with it" if others_follow
+                                      else f"{len(moved)} other thread(s) kept off it, on {sorted(target)}")
         except OSError as err:
             report.warnings.append(f"CPU affinity {sorted(cpu_set)} not applied: {err.strerror or err}")
 
