@@ -21,6 +21,8 @@ exactly the max in the overflow bin.
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
 
 import numpy as np
@@ -139,28 +141,7 @@ class LatencyStats:
 
     def percentiles(self, ps: tuple[float, ...]) -> list[float]:
         """Percentiles [us] for fractions ``ps`` in (0, 1]; NaN when empty. See the module doc."""
-        return self._percentiles(list(self._coarse), ps)
-
-    def _percentiles(self, coarse: list[int], ps: tuple[float, ...]) -> list[float]:
-        n = sum(coarse)
-        out = []
-        for p in ps:
-            if not 0.0 < p <= 1.0:
-                raise ValueError(f"percentile fraction must be in (0, 1], got {p}")
-            if n == 0:
-                out.append(math.nan)
-                continue
-            rank = max(1, math.ceil(p * n - 1e-9))
-            below = 0
-            c = 0
-            while c < len(coarse) - 1 and below + coarse[c] < rank:
-                below += coarse[c]
-                c += 1
-            lo, hi = _COARSE_LO[c], _COARSE_HI[c]
-            cum = np.cumsum(self._counts[lo:hi])
-            j = lo + min(int(np.searchsorted(cum, rank - below, side="left")), hi - lo - 1)
-            out.append(float(min(UPPER_EDGES_US[j], self.max_us)))  # clamp: never above the exact max
-        return out
+        return group_percentiles((self,), ps)
 
     def display_histogram(self) -> dict:
         """Coarse histogram: ``{"edges_us": [...], "counts": [...]}`` with len(counts) = len(edges) + 1."""
@@ -172,17 +153,62 @@ class LatencyStats:
         Statistics of an empty accumulator are None (JSON null), never NaN. Costs a few
         microseconds: safe to call from the status thread or, now and then, from the loop.
         """
-        coarse = list(self._coarse)
-        p50, p99 = self._percentiles(coarse, (0.5, 0.99))
-        return {
-            "count": sum(coarse),
-            "p50_us": _json_num(p50),
-            "p99_us": _json_num(p99),
-            "max_us": _json_num(self.max_us),
-            "min_us": _json_num(self.min_us),
-            "mean_us": _json_num(self.sum_us / self.count) if self.count else None,
-            "histogram": {"edges_us": list(DISPLAY_EDGES_US), "counts": coarse},
-        }
+        return group_snapshot((self,))
+
+
+def _group_coarse(parts) -> list[int]:
+    coarse = list(parts[0]._coarse)
+    for q in parts[1:]:
+        for i, c in enumerate(q._coarse):
+            coarse[i] += c
+    return coarse
+
+
+def group_percentiles(parts, ps: tuple[float, ...], coarse: list[int] | None = None) -> list[float]:
+    """Percentiles [us] of every sample of the accumulators ``parts`` together (NaN when empty),
+    exactly those of :meth:`LatencyStats.merged` (the bins are the same) without building the
+    merge: the coarse counts say which coarse bin holds the rank, and only that bin's fine
+    counts are summed and scanned. The status thread reads the loop's totals this way, in tens of
+    microseconds instead of three full-histogram merges."""
+    if coarse is None:
+        coarse = _group_coarse(parts)
+    cum_coarse = list(itertools.accumulate(coarse))
+    n = cum_coarse[-1]
+    top = max(q.max_us for q in parts)
+    out = []
+    for p in ps:
+        if not 0.0 < p <= 1.0:
+            raise ValueError(f"percentile fraction must be in (0, 1], got {p}")
+        if n == 0:
+            out.append(math.nan)
+            continue
+        rank = max(1, math.ceil(p * n - 1e-9))
+        c = bisect.bisect_left(cum_coarse, rank)  # the first coarse bin whose running count reaches rank
+        below = cum_coarse[c - 1] if c else 0
+        lo, hi = _COARSE_LO[c], _COARSE_HI[c]
+        counts = parts[0]._counts[lo:hi]
+        for q in parts[1:]:
+            counts = counts + q._counts[lo:hi]
+        j = lo + min(int(counts.cumsum().searchsorted(rank - below, side="left")), hi - lo - 1)
+        out.append(float(min(UPPER_EDGES_US[j], top)))  # clamp: never above the exact max
+    return out
+
+
+def group_snapshot(parts) -> dict:
+    """:meth:`LatencyStats.snapshot` of the accumulators ``parts`` together (see
+    :func:`group_percentiles`)."""
+    coarse = _group_coarse(parts)
+    p50, p99 = group_percentiles(parts, (0.5, 0.99), coarse)
+    count = sum(q.count for q in parts)
+    return {
+        "count": sum(coarse),
+        "p50_us": _json_num(p50),
+        "p99_us": _json_num(p99),
+        "max_us": _json_num(max(q.max_us for q in parts)),
+        "min_us": _json_num(min(q.min_us for q in parts)),
+        "mean_us": _json_num(sum(q.sum_us for q in parts) / count) if count else None,
+        "histogram": {"edges_us": list(DISPLAY_EDGES_US), "counts": coarse},
+    }
 
 
 def _json_num(v: float) -> float | None:
@@ -253,9 +279,10 @@ class LoopStats:
 
     def status(self) -> dict:
         """The ``loop`` object of the daemon's status (interface contract keys first)."""
-        pe = self.period_error.snapshot()
-        ex = self.exec_time.snapshot()
-        cpu50, cpu99 = self.exec_cpu.percentiles((0.5, 0.99))
+        sp, sl = self.spinning, self.sleeping
+        pe = group_snapshot((sp[0], sl[0]))  # the totals, without merging the histograms
+        ex = group_snapshot((sp[1], sl[1]))
+        cpu50, cpu99 = group_percentiles((sp[2], sl[2]), (0.5, 0.99))
         return {
             "rate_hz": self.rate_hz,
             "period_error_us_p99": pe["p99_us"],

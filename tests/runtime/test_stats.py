@@ -116,3 +116,27 @@ def test_loop_status_has_the_interface_contract_keys():
 def test_loop_stats_reject_a_bad_rate():
     with pytest.raises(ValueError, match="rate_hz"):
         LoopStats(0.0)
+
+
+def test_loop_totals_are_the_percentiles_of_spinning_and_sleeping_cycles_together():
+    # the status reads the totals without merging the histograms (stats.group_percentiles): the
+    # figures must be those of all samples together, checked against NumPy on the concatenation
+    rng = np.random.default_rng(7)
+    spin_pe, sleep_pe = rng.exponential(8.0, 3000), rng.uniform(150.0, 900.0, 700)  # us
+    spin_ex, sleep_ex = rng.normal(180.0, 20.0, 3000), np.concatenate([rng.normal(60.0, 5.0, 690), [3500.0] * 10])
+    ls = LoopStats(1000.0)
+    for pe, ex in zip(spin_pe, spin_ex, strict=True):
+        ls.add_cycle(int(pe * 1e3), int(ex * 1e3), True, int(ex * 1e3))
+    for pe, ex in zip(sleep_pe, sleep_ex, strict=True):
+        ls.add_cycle(int(pe * 1e3), int(ex * 1e3), False, int(ex * 1e3))
+    st = ls.status()
+    for key, spin, sleep in (("period_error_us", spin_pe, sleep_pe), ("exec_us", spin_ex, sleep_ex),
+                             ("exec_cpu_us", spin_ex, sleep_ex)):
+        x = np.floor(np.concatenate([spin, sleep]) * 1e3) / 1e3  # the ns the loop passed
+        for p in (50, 99):
+            truth = float(np.percentile(x, p, method="inverted_cdf"))
+            assert truth <= st[f"{key}_p{p}"] <= truth + _bin_width_bound(truth), (key, p)
+    assert st["exec"]["count"] == 3700 and st["exec"]["max_us"] == pytest.approx(3500.0)
+    assert st["period_error"]["mean_us"] == pytest.approx(np.concatenate([spin_pe, sleep_pe]).mean(), rel=1e-4)
+    merged = ls.exec_time  # the explicit merge agrees
+    assert merged.percentiles((0.5, 0.99)) == [st["exec_us_p50"], st["exec_us_p99"]]
