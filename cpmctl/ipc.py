@@ -200,10 +200,11 @@ class JsonLineServer:
             self.counters["throttled_turns"] += 1
             time.sleep(min(wait, MAX_THROTTLE))
 
-    def _wait_gate(self) -> None:
+    def wait_gate(self) -> None:
         """Wait (without holding the GIL) while the real-time cycle runs or is about to (the loop closes
         the gate loop.quiet_us before each deadline), so this thread does not
-        contend for the GIL inside the cycle: it runs in the gaps between cycles."""
+        contend for the GIL inside the cycle: it runs in the gaps between cycles. A handler whose
+        reply takes several steps calls it between them (ControlServer's status)."""
         gate = self.gate
         if gate is not None and not gate.is_set():
             gate.wait(GIL_GATE_WAIT)
@@ -217,7 +218,7 @@ class JsonLineServer:
         if self._accept_resume is not None:
             timeout = min(timeout, max(0.0, self._accept_resume - now))
         events = self._sel.select(timeout=timeout)
-        self._wait_gate()
+        self.wait_gate()
         for key, mask in events:
             if key.data == "stop":
                 self._stopping = True
@@ -361,7 +362,7 @@ class JsonLineServer:
                 self._pause(conn, now)  # next turn
                 return
             line = bytes(buf[:i])
-            self._wait_gate()
+            self.wait_gate()
             if not is_stop_line(line):
                 if self._turn_lines >= MAX_LINES_PER_TURN:
                     self._pause(conn, now)  # this turn is full: next turn

@@ -6,8 +6,10 @@ Nothing here can block the control loop, and no client can close the operator's 
 rate limits: :class:`cpmctl.ipc.JsonLineServer`, docs/control-socket.md):
   * ``status`` is answered from the copies the loop publishes (~10 Hz, and after every command;
     the dict is built here, in the socket thread: Controller.snapshot)
-    plus the loop statistics, both read without a lock, serialised at most every
-    STATUS_REUSE_S and reused in between (a status flood costs a copy per request, not a build);
+    plus the loop statistics, both read without a lock. It is serialised once per publication
+    (Controller.publication; at least every STATUS_MAX_AGE_S) and reused until the next one: any
+    number of clients polling at any rate cost at most ~10 builds a second, each ~150 us of the
+    socket thread's GIL time on the 2-core VM, built in steps with the cycle gate between them;
   * every other command is validated HERE, in the socket thread (a bad one gets
     ``{"ok": false, "kind": "invalid", "error": ...}`` naming what was wrong), then posted to the
     loop's queue, which the loop drains at the start of each cycle; the socket thread waits for
@@ -29,7 +31,11 @@ from cpmctl.errors import CommandError
 from cpmctl.ipc import JsonLineServer, to_jsonable
 from cpmctl.ipc_guard import Limits
 
-STATUS_REUSE_S = 0.02  # s: a serialised status is reused this long (the snapshot itself is 10 Hz)
+STATUS_MAX_AGE_S = 0.5  # s: a serialised status is rebuilt after this long even if the loop published nothing
+
+
+def _nothing() -> None:
+    return None
 
 
 class ControlServer:
@@ -45,6 +51,7 @@ class ControlServer:
         self.requests = 0
         self._status_bytes: bytes | None = None
         self._status_at = -1.0
+        self._status_of: object = None  # the loop's publication the serialised status was built from
         self._server = JsonLineServer(path, self.handle, mode=0o660, limits=limits, gate=gate)
 
     @classmethod
@@ -66,9 +73,13 @@ class ControlServer:
             if extra:
                 return {"ok": False, "kind": "invalid", "error": f"status: unknown field {extra[0]!r} (allowed: none)"}
             now = time.monotonic()
-            if self._status_bytes is None or now - self._status_at > STATUS_REUSE_S:
-                self._status_bytes = json.dumps({"ok": True, **self.status()}, default=to_jsonable).encode()
-                self._status_at = now
+            published = getattr(ctl, "publication", None)
+            if (self._status_bytes is None or published is not self._status_of
+                    or now - self._status_at > STATUS_MAX_AGE_S):
+                snap = self.status(between=self._server.wait_gate)
+                self._server.wait_gate()
+                self._status_bytes = json.dumps({"ok": True, **snap}, default=to_jsonable).encode()
+                self._status_at, self._status_of = now, published
             return self._status_bytes
         try:
             cmd = ctl.parser.parse(req)
@@ -78,11 +89,21 @@ class ControlServer:
         self._status_bytes = None  # a status right after this reply shows its effect
         return reply
 
-    def status(self) -> dict:
+    def status(self, between: Callable[[], None] | None = None) -> dict:
+        """The status object: the loop's last capture, the loop statistics, the daemon's extras.
+
+        ``between`` is called between those steps. The socket thread passes the gate wait, so
+        that no single stretch of GIL-holding work is longer than one step (~20-80 us on the
+        2-core VM, where the whole build costs ~150 us and the quiet window is loop.quiet_us):
+        a status request that comes just before a deadline then finishes its current step and
+        waits out the cycle, instead of holding the GIL into it (docs/realtime.md, "The GIL")."""
+        step = between if between is not None else _nothing
         snap = self.controller.snapshot  # a new dict, built here from the loop's last capture
         if self.loop_stats is not None:
+            step()
             snap["loop"] = self.loop_stats.status()
         if self.extra is not None:
+            step()
             snap.update(self.extra())
         snap["socket"] = self._server.status()
         return snap

@@ -453,6 +453,12 @@ class Controller(ModeActions):
         """The status as the loop last published it (:meth:`_capture`); built by the caller's thread."""
         return self._format(self._captured)
 
+    @property
+    def publication(self) -> object:
+        """The loop's last publication itself: a new object each time the loop publishes (10 Hz and
+        after each command), so a reader can tell whether :attr:`snapshot` would differ."""
+        return self._captured
+
     def status(self) -> dict:
         """The status object now (the socket adds ``loop``). SI values plus the display fields in mm.
 
