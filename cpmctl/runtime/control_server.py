@@ -73,7 +73,7 @@ class ControlServer:
             if extra:
                 return {"ok": False, "kind": "invalid", "error": f"status: unknown field {extra[0]!r} (allowed: none)"}
             now = time.monotonic()
-            published = getattr(ctl, "publication", None)
+            published = ctl.publication
             if (self._status_bytes is None or published is not self._status_of
                     or now - self._status_at > STATUS_MAX_AGE_S):
                 snap = self.status(between=self._server.wait_gate)
@@ -93,8 +93,8 @@ class ControlServer:
         """The status object: the loop's last capture, the loop statistics, the daemon's extras.
 
         ``between`` is called between those steps. The socket thread passes the gate wait, so
-        that no single stretch of GIL-holding work is longer than one step (~20-80 us on the
-        2-core VM, where the whole build costs ~150 us and the quiet window is loop.quiet_us):
+        that no single stretch of GIL-holding work is longer than one step (~20-75 us in-process,
+        of a whole build of ~150 us; the quiet window is loop.quiet_us):
         a status request that comes just before a deadline then finishes its current step and
         waits out the cycle, instead of holding the GIL into it (docs/realtime.md, "The GIL")."""
         step = between if between is not None else _nothing

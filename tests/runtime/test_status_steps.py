@@ -30,6 +30,7 @@ class ClosedGate:
 class FakeController:
     def __init__(self, log: Log):
         self.log = log
+        self.publication = object()  # Controller.publication: replaced each time the loop publishes
 
     @property
     def snapshot(self) -> dict:
@@ -78,7 +79,6 @@ def test_the_status_is_built_once_per_publication_of_the_loop(tmp_path):
     log = Log()
     server = _server(tmp_path, None, log)
     ctl = server.controller
-    ctl.publication = object()
     first = server.handle({"cmd": "status"})
     assert [server.handle({"cmd": "status"}) for _ in range(5)] == [first] * 5
     assert log.count("snapshot") == 1
