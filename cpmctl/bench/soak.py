@@ -7,8 +7,9 @@ table of the session) while it polls the daemon's status every :data:`POLL_S`.
 
 Per run it reports every fault with its code and reason and the step it came in (an ``estop``
 is not a fault: it is counted apart under ``estops``), every refused command, the worst
-transversal error of each approach from ``judge_after_s`` after its start while the mode is
-PATH (the daemon's estimate, sampled by the status polls), the loop's figures (over the whole
+transversal error of each approach from ``judge_after_s`` after its start (the daemon's
+estimate over every PATH cycle: the status's ``path_error_windows``, the worst of each ~0.1 s
+publication window, so the polls need not be fast to see every cycle), the loop's figures (over the whole
 session, and over the cycles the loop spun for, i.e. those that drove the motors: ``loop.spinning``
 of the status), and the
 CPU use of the daemon and of the emulator process per step, from ``/proc/PID/stat``.
@@ -27,7 +28,10 @@ from dataclasses import dataclass
 from cpmctl.bench.cycle import DEFAULT_CONTROLLER, DEFAULT_EMULATOR, BenchUnavailable, _log
 from cpmctl.bench.topology import Topology, check_transport, cpu_seconds, median_of
 
-POLL_S = 0.05  # s between status polls of the operator (status --watch beside it polls at 0.5 s)
+# s between status polls: the rate of `status --watch` beside it. Polls at 20 Hz, as before the
+# daemon kept the windows' worst errors, took the loop's period error p99 from ~26 us to 259-417 us
+# (docs/realtime.md, "Where the live cycle's time goes"): the observer set the figure it measured.
+POLL_S = 0.5
 JOG_RENEW_S = 0.05  # s: a jog lease is renewed this often, as `cpmctl jog --for` does
 
 
@@ -160,7 +164,7 @@ class _Session:
                     cpu0 = {w: cpu_seconds(p) for w, p in pids.items()}
                     t_start = time.monotonic()
                     reply = self.send(step)
-                    errs: list[float] = []
+                    errs: dict[float, float] = {}  # window end time -> its worst error [mm]
                     self.hold(step, t_start, errs)
                     wall = time.monotonic() - t_start
                     rec = {"step": step.name, "t_s": round(t_start - self.t0, 3), "ok": reply.get("ok"),
@@ -176,7 +180,7 @@ class _Session:
                     steps.append(rec)
                     if step.judge_after_s is not None:
                         approaches.append({"step": step.name, "judged_from_s": step.judge_after_s,
-                                           "transversal_max_mm": round(max(errs), 4) if errs else None,
+                                           "transversal_max_mm": round(max(errs.values()), 4) if errs else None,
                                            "samples": len(errs), "mode_at_end": self.status.get("mode")})
         finally:
             watch.terminate()
@@ -228,7 +232,7 @@ class _Session:
             self.estops += 1
         return reply
 
-    def hold(self, step: Step, t_start: float, errs: list[float]) -> None:
+    def hold(self, step: Step, t_start: float, errs: dict[float, float]) -> None:
         end = t_start + step.hold_s
         next_renew = t_start + JOG_RENEW_S
         while True:
@@ -239,13 +243,23 @@ class _Session:
                 self.request(step.request)
                 next_renew += JOG_RENEW_S
             time.sleep(min(POLL_S, JOG_RENEW_S if step.renew else POLL_S, max(0.0, end - now)))
-            st = self.poll()
-            if (step.judge_after_s is not None and time.monotonic() - t_start >= step.judge_after_s
-                    and st.get("mode") == "PATH" and st.get("transversal_error_mm") is not None):
-                errs.append(float(st["transversal_error_mm"]))
+            self._judge(step, t_start, self.poll(), errs)
         if step.renew:
             self.request({"cmd": "jog", "stop": True})
-        self.poll()
+        self._judge(step, t_start, self.poll(), errs)
+
+    @staticmethod
+    def _judge(step: Step, t_start: float, st: dict, errs: dict[float, float]) -> None:
+        """Collect the windows (status ``path_error_windows``: end time on the daemon's clock,
+        CLOCK_MONOTONIC like ours, and the worst error of its PATH cycles) that end at least
+        ``judge_after_s`` after the start (a window covers the ~0.1 s before its end); each
+        window once, however many polls show it."""
+        if step.judge_after_s is None:
+            return
+        judged_from = t_start + step.judge_after_s
+        for t, worst_mm in st.get("path_error_windows") or []:
+            if t >= judged_from:
+                errs[t] = float(worst_mm)
 
     def poll(self) -> dict:
         st = self.request({"cmd": "status"})

@@ -37,6 +37,7 @@ import math
 import queue
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -67,6 +68,7 @@ log = logging.getLogger("cpmctl.controller")
 
 JOG_LIMIT_MARGIN = 0.01  # rad: a jog stops this far inside the soft joint limits
 TAKEN_REPLY_WAIT = 0.1  # s: a command the loop took is answered within that cycle; this is the margin
+PATH_WINDOWS = 50  # publication windows whose worst transversal error the status keeps: 5 s at 10 Hz
 
 
 # the life of a posted command; every change is made under _Pending.lock, so exactly one of the
@@ -145,6 +147,11 @@ class Controller(ModeActions):
         self.rec = new_record()
         self.saturated_cycles = 0
         self.saturated_axis = [0, 0, 0, 0]
+        # the worst transversal distance [m] of the PATH cycles since the last publication, and
+        # (end time, worst) of the last PATH_WINDOWS windows that had any: a client polling at
+        # 2 Hz still sees every cycle's error (status "path_error_windows")
+        self._window_worst = -1.0
+        self.path_windows: deque[tuple[float, float]] = deque(maxlen=PATH_WINDOWS)
         # faults
         self.faults: list[FaultRecord] = []
         self.fault_zero_at = math.inf  # when a controlled-stop fault goes to 0 V
@@ -298,6 +305,9 @@ class Controller(ModeActions):
             self.telemetry.offer(self.rec)
         self.cycles += 1
         if self.cycles % self.publish_every == 0:
+            if self._window_worst >= 0.0:
+                self.path_windows.append((now, self._window_worst))
+                self._window_worst = -1.0
             self._captured = self._capture()
 
     def _latch(self, f: FaultRecord | None) -> None:
@@ -371,6 +381,10 @@ class Controller(ModeActions):
         flags = holder.step(self.est.q, self.est.qd, dt)
         self.flags = flags
         u[:] = holder.u
+        if mode == Mode.PATH:
+            d = float(holder.diag[CL.D_DISTANCE])
+            if d > self._window_worst:
+                self._window_worst = d
         if flags & CL.F_SATURATED:
             self._count_saturation()
         f = self.sup.law_output(flags, run.controller, run.law.margin_of, holder.diag, holder.speed_ref, now)
@@ -485,6 +499,7 @@ class Controller(ModeActions):
             "motion": (bool(motion.S[S_ARMED]), motion.max_timer, float(motion.S[S_PEAK])),
             "jog": self.jog.describe(), "last_lapse": self.last_lapse,
             "transitions": list(self.modes.history)[-8:], "cycles": self.cycles, "now": self.now,
+            "path_windows": list(self.path_windows),
         }
 
     def _format(self, c: dict) -> dict:
@@ -499,6 +514,9 @@ class Controller(ModeActions):
             "since": round(c["since"], 6),
             "faults": [f.as_dict() for f in c["faults"]],
             "transversal_error_mm": float(diag[CL.D_DISTANCE]) * 1e3 if on_path else None,
+            # [end time s, worst transversal error mm] of each ~0.1 s publication window with PATH
+            # cycles, the last PATH_WINDOWS of them: every cycle's error, whatever the poll rate
+            "path_error_windows": [[round(t, 6), round(w * 1e3, 4)] for t, w in c["path_windows"]],
             "speed_mm_s": float(diag[CL.D_ETA + 1]) * 1e3 if on_path else None,
             "speed_ref_mm_s": c["speed_ref"] * 1e3 if on_path else None,
             "path": None if shown is None else shown.path,

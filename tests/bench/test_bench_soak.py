@@ -114,3 +114,19 @@ def test_the_benchmarks_refuse_a_bad_transport_or_run_count_before_starting_anyt
         with pytest.raises(ValueError, match="runs must be >= 1, got 0"):
             run(runs=0)
     assert median_of([3.0, None, 1.0, 2.0]) == 2.0 and median_of([None]) is None  # a run without the figure
+
+
+def test_an_approach_is_judged_on_every_window_that_ends_after_its_judging_time_each_once():
+    from cpmctl.bench.soak import Step, _Session
+
+    step = Step("start paper-fig3", {"cmd": "start", "path": "paper-fig3"}, 60.0, judge_after_s=15.0)
+    errs: dict[float, float] = {}
+    t0 = 1000.0
+    first = {"path_error_windows": [[t0 + 14.9, 9.0], [t0 + 15.0, 0.3], [t0 + 15.1, 0.4]]}
+    second = {"path_error_windows": [[t0 + 15.1, 0.4], [t0 + 15.2, 0.2]]}  # polls overlap
+    _Session._judge(step, t0, first, errs)
+    _Session._judge(step, t0, second, errs)
+    assert errs == {t0 + 15.0: 0.3, t0 + 15.1: 0.4, t0 + 15.2: 0.2}  # the 9 mm of the approach is before it
+    not_judged: dict[float, float] = {}
+    _Session._judge(Step("stop", {"cmd": "stop"}, 5.0), t0, first, not_judged)
+    assert not_judged == {}
