@@ -124,11 +124,9 @@ class LatencyStats:
     def merged(cls, name: str, parts) -> LatencyStats:
         """A new accumulator holding every sample of ``parts`` (exact: the bins are the same)."""
         m = cls(name)
-        coarse = m._coarse
+        m._coarse[:] = _group_coarse(parts)
         for p in parts:
             m._counts += p._counts
-            for i, c in enumerate(p._coarse):
-                coarse[i] += c
             m.count += p.count
             m.sum_us += p.sum_us
             m.min_us = min(m.min_us, p.min_us)
@@ -157,8 +155,9 @@ class LatencyStats:
 
 
 def _group_coarse(parts) -> list[int]:
-    coarse = list(parts[0]._coarse)
-    for q in parts[1:]:
+    """The coarse (display) counts of the accumulators ``parts`` together."""
+    coarse = [0] * (len(DISPLAY_EDGES_US) + 1)
+    for q in parts:
         for i, c in enumerate(q._coarse):
             coarse[i] += c
     return coarse
