@@ -31,9 +31,16 @@ from cpmctl.emulator.device import CLOCKS, LOCKSTEP, EmulatedDevice
 from cpmctl.emulator.outlets import make_outlet
 from cpmctl.errors import CommandError, ConfigError, TransportError
 from cpmctl.ipc import JsonLineServer
+from cpmctl.ipc_guard import Limits
 from cpmctl.transport.kinds import KINDS
 
 TIMER_PERIOD = 0.001  # s: lock-step timer checks (watchdog on the wall clock, periodic STATUS)
+# The status socket's bounds under the lock-step clock. There the experiment runner reads the
+# plant's truth through it once per control cycle, as fast as the simulation runs, and no
+# real-time thread shares the process: a per-second request rate and a 2 % CPU share (the bounds
+# that keep an operator's client from starving a real-time firmware loop) would only pace the
+# simulation (they made a 2.5 s serial experiment take 60 s). The line-size and client bounds stay.
+LOCKSTEP_LIMITS = Limits(client_rate=1e6, client_burst=1e6, cpu_share=1.0, cpu_burst=1.0)
 MAX_FRAMES_PER_PASS = 256
 
 
@@ -101,7 +108,8 @@ class EmulatorServer:
                 make_symlink(self.slave_path, self.link_path)
                 self._own_symlink = True
             if self.socket_path:
-                self._ipc = JsonLineServer(self.socket_path, self.handle_request).start()
+                limits = LOCKSTEP_LIMITS if self.device.clock == LOCKSTEP else None
+                self._ipc = JsonLineServer(self.socket_path, self.handle_request, limits=limits).start()
         except BaseException:
             self.close()
             raise

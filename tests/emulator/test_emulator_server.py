@@ -77,3 +77,30 @@ def test_bad_transport_and_clock_are_command_errors(repo):
         EmulatorServer(cfg, "carrier-pigeon", "x")
     with pytest.raises(CommandError, match="--clock must be one of"):
         EmulatorServer(cfg, "serial", "x", clock="sundial")
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_the_status_socket_paces_a_per_cycle_reader_only_in_real_time(tmp_path, repo, clock):
+    """In lock-step the experiment runner reads the plant's truth once per control cycle, as fast as
+    the simulation runs: the socket must not pace it (its operator-facing bounds, 100 requests/s per
+    client and a 2 % CPU share, made a 2.5 s serial experiment take 60 s). Under the real-time clock
+    the same burst is still paced."""
+    from cpmctl.ipc import JsonLineClient
+
+    cfg = load_emulator(str(repo / "config" / "emulator-nominal.yaml"))
+    sock = str(tmp_path / "emu.sock")
+    server = EmulatorServer(cfg, "virtual", f"emu-pace-{clock}-{id(tmp_path)}", sock, clock).start()
+    try:
+        client = JsonLineClient(sock)
+        try:
+            for _ in range(150):  # more than the 50-request burst of a paced client
+                assert client.request({"cmd": "status"})["ok"]
+        finally:
+            client.close()
+        c = server._ipc.counters
+    finally:
+        server.close()
+    if clock == "lockstep":
+        assert c["rate_paused"] == 0 and c["throttled_turns"] == 0, c
+    else:
+        assert c["rate_paused"] + c["throttled_turns"] > 0, c
