@@ -88,8 +88,10 @@ def test_the_gil_free_spin_keeps_the_monotonic_clock_and_lets_another_thread_run
     after = time.monotonic_ns()
     assert deadline <= now <= after  # the same clock as the loop's deadlines
     # While this thread spins 200 ms in compiled code, another Python thread keeps running. With a
-    # switch interval of 10 s, a spin that held the GIL would stop it for the whole 200 ms: the
+    # switch interval of 0.5 s, a spin that held the GIL would stop it for the whole 200 ms: the
     # largest gap between its steps inside the window would be ~200 ms, not a scheduling blip.
+    # (The interval is also how long this thread then waits for the GIL back from the busy other
+    # thread, twice: 10 s made this test take 20 s.)
     progress = []
     stop = threading.Event()
 
@@ -99,7 +101,7 @@ def test_the_gil_free_spin_keeps_the_monotonic_clock_and_lets_another_thread_run
 
     t = threading.Thread(target=other)
     old = sys.getswitchinterval()
-    sys.setswitchinterval(10.0)
+    sys.setswitchinterval(0.5)
     try:
         t.start()
         while not progress:
