@@ -221,6 +221,8 @@ class Controller(ModeActions):
 
     def _drain(self, now: float) -> None:
         inbox = self.inbox
+        if inbox.empty():  # the usual cycle: one C call, not a raised and caught queue.Empty
+            return
         while True:
             try:
                 p = inbox.get_nowait()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import select
+import termios
 import time
 
 import serial
@@ -35,6 +36,7 @@ class SerialLink(FramedStreamLink):
         self._serial_kwargs = serial_kwargs
         self._port = None
         self._fd: int | None = None
+        self._eof_means_gone = False  # an empty read(2) of the descriptor means hung up (see _open_impl)
 
     def _open_impl(self) -> None:
         try:
@@ -47,6 +49,7 @@ class SerialLink(FramedStreamLink):
         except Exception:  # loop:// and other URL handlers have no descriptor
             fd = None
         self._port, self._fd = port, fd
+        self._eof_means_gone = fd is not None and _one_byte_minimum(fd)
         self._reset_stream()
 
     def _close_impl(self) -> None:
@@ -74,24 +77,29 @@ class SerialLink(FramedStreamLink):
             raise self._bus_error("rx_error", f"read failed: {err}") from err
 
     def _read_fd(self, timeout: float | None) -> bytes:
-        # Straight from the descriptor: one read(2) when bytes are waiting, read(2) + select(2)
-        # when not (pyserial's read costs an ioctl and a select before each read). pyserial sets
-        # VMIN = VTIME = 0, so an empty read(2) means "nothing yet" or "hung up"; like pyserial,
-        # a descriptor that select(2) calls readable and that reads empty has gone away.
-        # (A socket:// URL's descriptor is a non-blocking socket: no data is EAGAIN there.)
+        # Straight from the descriptor (pyserial's read costs an ioctl and a select before each
+        # read). A tty with VMIN = 1 (set in _open_impl) on a non-blocking descriptor answers a
+        # poll in ONE read(2): EAGAIN is "nothing yet", an empty read is "hung up". Without it
+        # (pyserial's VMIN = VTIME = 0, or a socket:// URL) an empty read can also mean nothing
+        # yet, and a select(2) tells the two apart: readable and empty is a device gone away.
         fd = self._fd
         try:
             try:
                 data = os.read(fd, _READ_CHUNK)
             except BlockingIOError:
-                if timeout == 0.0:  # a poll, and nothing waiting: no select(2) needed to say so
+                if timeout == 0.0:  # a poll, and nothing waiting
                     return b""
-                data = b""
+                data = None
             if data:
                 return data
-            if not select.select([fd], [], [], timeout)[0]:
-                return b""
-            data = os.read(fd, _READ_CHUNK)
+            if data is not None and not self._eof_means_gone:
+                if timeout == 0.0 and not select.select([fd], [], [], 0.0)[0]:
+                    return b""
+                data = None
+            if data is None:  # wait for bytes, then read them
+                if not select.select([fd], [], [], timeout)[0]:
+                    return b""
+                data = os.read(fd, _READ_CHUNK)
         except BlockingIOError:
             return b""
         except OSError as err:
@@ -123,3 +131,17 @@ class SerialLink(FramedStreamLink):
         if left:
             raise self._bus_error("tx_buffer_full", f"{left} of {len(data)} bytes not "
                                                     f"written within {self.write_timeout:g} s")
+
+
+def _one_byte_minimum(fd: int) -> bool:
+    """Set VMIN = 1, VTIME = 0 on a tty descriptor (pyserial leaves 0, 0), so that a non-blocking
+    read(2) of an empty tty fails with EAGAIN instead of returning 0 bytes; 0 bytes then means the
+    line hung up. True if done; False for a descriptor that is not a tty (socket://)."""
+    try:
+        attrs = termios.tcgetattr(fd)
+        attrs[6][termios.VMIN] = 1
+        attrs[6][termios.VTIME] = 0
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+    except (termios.error, OSError):
+        return False
+    return True

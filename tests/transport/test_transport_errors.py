@@ -77,6 +77,30 @@ def test_serial_device_that_vanishes_raises_a_counted_bus_error():
         assert isinstance(err.value, BusError)
 
 
+
+def test_a_serial_poll_of_an_empty_pty_is_one_read_and_a_hang_up_is_seen_by_a_poll(monkeypatch):
+    """The control loop polls (timeout 0) every cycle. On a tty with VMIN = 1 a non-blocking read(2)
+    says "nothing yet" (EAGAIN) and "hung up" (0 bytes) apart, so a poll needs no select(2)."""
+    import select as select_module
+
+    host, device = open_link_pair("serial")
+    with host:
+        try:
+            selects, reads, real_select, real_read = [], [], select_module.select, os.read
+            monkeypatch.setattr(select_module, "select", lambda *a: selects.append(a) or real_select(*a))
+            monkeypatch.setattr(os, "read", lambda fd, n: reads.append(fd) or real_read(fd, n))
+            for _ in range(20):
+                assert host.recv(0.0) is None
+            monkeypatch.undo()
+            assert len(reads) == 20 and selects == []
+            device.send(_hb(3))
+            assert host.recv(1.0) == _hb(3)  # a wait still waits for bytes
+        finally:
+            device.close()
+        with pytest.raises(LinkBusError) as err:
+            host.recv(0.0)
+        assert err.value.kind == "rx_error" and host.counters["rx_error"] == 1
+
 def test_serial_loop_url_works():
     with SerialLink("loop://") as link:
         link.send(_hb(9))
