@@ -5,7 +5,8 @@ process, over a pty, path following on ``paper-fig3`` (a benchmark, not a test).
 medians over ``runs`` runs of ``seconds`` each of the daemon's own loop statistics (its
 ``status``, which cover the loop from its first cycle); every run is listed under
 ``realtime_runs``. Beside them, :func:`cpmctl.bench.host_floor.measure_host_floor` says what the
-machine allows any loop (``host_floor``).
+machine allows any loop (``host_floor``), and :func:`cpmctl.bench.cycle_floor.measure_cycle_floor` what it
+adds to any cycle that computes and writes a frame (``cycle_floor``).
 
 The profile of the run is reported under ``realtime_profile``:
 
@@ -53,10 +54,13 @@ def run_realtime(
             _log(f"realtime run {k + 1} of {runs}")
             results.append(_one_run(seconds, ctl_path, emu_path, transport, fifo_priority, emulator_busy_poll,
                                     f"{tmp}/run{k}", ready_timeout, foxglove))
+    from cpmctl.bench.cycle_floor import measure_cycle_floor
     from cpmctl.bench.host_floor import measure_host_floor
 
     _log(f"host floor: the loop alone and CPU availability, {floor_seconds:g} s each")
     floor = measure_host_floor(floor_seconds, loop_cfg["rate_hz"], loop_cfg["spin_us"])
+    _log(f"cycle floor: fixed work, a pty write and a poll per cycle, {floor_seconds:g} s")
+    cycle_floor = measure_cycle_floor(floor_seconds, loop_cfg["rate_hz"], loop_cfg["spin_us"], loop_cfg["cpus"])
 
     def med(key: str):
         return median_of(r[key] for r in results)
@@ -80,6 +84,7 @@ def run_realtime(
             "foxglove_bridge": bool(foxglove),
         },
         "host_floor": floor,
+        "cycle_floor": cycle_floor,
     }
 
 
@@ -173,4 +178,7 @@ def _profile_config(src: str, dst: str, priority: int | None, spin_us: float | N
         Path(dst).write_text(yaml.safe_dump(data, sort_keys=False))
         path = dst
     rt = runtime_sections(load_controller(path))  # a bad --spin-us is a config error, named here
-    return path, {"rate_hz": float(rt.loop.rate_hz), "spin_us": float(rt.loop.spin_us)}
+    from cpmctl.runtime.rtsched import parse_cpus
+
+    cpus = parse_cpus(rt.loop.realtime.cpus, source=path, key="loop.realtime.cpus")
+    return path, {"rate_hz": float(rt.loop.rate_hz), "spin_us": float(rt.loop.spin_us), "cpus": cpus}

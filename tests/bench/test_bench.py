@@ -50,6 +50,8 @@ def test_bench_json_quick_reports_every_key():
     floor = result["host_floor"]
     assert floor["floor_spin_us"] == prof["spin_us"] and floor["floor_missed_cycles"] >= 0
     assert floor["host_gap_max_us"] >= 0 and 0 <= floor["host_time_lost_fraction"] <= 1
+    cf = result["cycle_floor"]  # --quick: 0.5 s of it, at the loop's rate, on the loop's CPU
+    assert cf["cycle_floor_cycles"] == 500 and 0.0 < cf["cycle_floor_us_p50"] <= cf["cycle_floor_us_p99"]
     assert result["cycle_us_p99"] >= result["cycle_us_median"]
     assert set(result["goals"]) == {"cycle_us_median", "period_error_us_p99"}
     m = result["machine"]
