@@ -1,7 +1,8 @@
 """The controller's side of the firmware protocol over one Link: receive and dispatch frames,
 send this cycle's commands, and the start-up handshake. Holds no control math.
 
-Per cycle, :meth:`FirmwareSession.receive` drains every frame waiting on the link (non-blocking),
+Per cycle, :meth:`FirmwareSession.receive` takes every frame waiting on the link (non-blocking,
+``Link.recv_ready``: one read(2) on a byte stream),
 decodes it with the protocol's codec (bad frames are counted, never raised), joins ENCODER_A and
 ENCODER_B into one :class:`~firmware_protocol.EncoderCycle` (newest sequence number wins), and
 keeps the latest STATUS. :meth:`send_cycle` sends any pending DEVICE_CMDs first, then the
@@ -80,6 +81,7 @@ class FirmwareSession:
         self._hb_count = 0
         self._hb_counter = 0
         self._pending_cmds: list[CommandCode] = []
+        self._frames: list = []  # this cycle's received frames (reused)
         # what the firmware told us
         self.status: Status | None = None
         self.state = DeviceState.DISABLED  # from the newest encoder cycle or STATUS
@@ -97,22 +99,19 @@ class FirmwareSession:
         self.bus_error = None
         self.link_error = None
         fresh = None
-        link = self.link
-        for _ in range(MAX_FRAMES_PER_CYCLE):
-            try:
-                frame = link.recv(0.0)
-            except BusError as err:
-                kind = getattr(err, "kind", "")
-                if kind in CAN_BUS_KINDS:
-                    self.bus_error = str(err)
-                else:
-                    self.link_error = str(err)
-                break
-            except (TransportError, OSError) as err:
+        frames = self._frames
+        frames.clear()
+        try:
+            self.link.recv_ready(frames, MAX_FRAMES_PER_CYCLE)
+        except BusError as err:  # the frames that came before it are still taken below
+            kind = getattr(err, "kind", "")
+            if kind in CAN_BUS_KINDS:
+                self.bus_error = str(err)
+            else:
                 self.link_error = str(err)
-                break
-            if frame is None:
-                break
+        except (TransportError, OSError) as err:
+            self.link_error = str(err)
+        for frame in frames:
             msg = self.decoder.decode(frame)
             if msg is None:
                 continue

@@ -89,10 +89,24 @@ class Link(ABC):
             raise ValueError(f"{self.name}: recv timeout must be >= 0 s or None ({timeout!r})")
         frame = self._held.popleft() if self._held else self._recv_impl(timeout)
         if frame is not None:
-            self._counters["rx_frames"] += 1
-            if self.tap is not None:
-                self.tap(frame, False)
+            self._delivered(frame)
         return frame
+
+    def recv_ready(self, out: list, max_frames: int) -> None:
+        """Append to ``out`` the frames that have arrived, without waiting, at most ``max_frames``
+        (the control cycle's read). Raises like :meth:`recv`; the frames appended before the error
+        stay in ``out``. A subclass may fetch them in fewer system calls than one poll per frame."""
+        for _ in range(max_frames):
+            frame = self.recv(0.0)
+            if frame is None:
+                return
+            out.append(frame)
+
+    def _delivered(self, frame: Frame) -> None:
+        """Count a received frame and show it to the tap."""
+        self._counters["rx_frames"] += 1
+        if self.tap is not None:
+            self.tap(frame, False)
 
     def recv_or_raise(self, timeout: float) -> Frame:
         """The next frame; :class:`TransportTimeout` if none within ``timeout`` seconds."""

@@ -18,6 +18,7 @@ from collections import deque
 from firmware_protocol import Frame, StreamDecoder, encode_serial_frame
 
 from .base import Link
+from .errors import LinkClosedError
 
 
 class ByteStreamLink(Link):
@@ -45,6 +46,25 @@ class ByteStreamLink(Link):
                 continue
             if remaining is not None and remaining <= 0.0:
                 return None
+
+    def recv_ready(self, out: list, max_frames: int) -> None:
+        """One read(2) for the cycle: the bytes the driver holds now, decoded; frames beyond
+        ``max_frames``, or bytes that arrive after the read, wait for the next call. (The
+        frame-by-frame poll of the base class ends with one more read that finds nothing.)"""
+        if not self._is_open:
+            raise LinkClosedError(self.name, "receive")
+        ready = self._ready
+        if self._held or ready:  # frames kept by await_frames, or left over: the general path
+            super().recv_ready(out, max_frames)
+            return
+        data = self._read_bytes(0.0)
+        if not data:
+            return
+        ready.extend(self._frames_from(data))
+        while ready and len(out) < max_frames:
+            frame = ready.popleft()
+            self._delivered(frame)
+            out.append(frame)
 
     @abstractmethod
     def _read_bytes(self, timeout: float | None) -> bytes:
