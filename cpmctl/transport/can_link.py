@@ -79,6 +79,7 @@ class CanLink(Link):
         self._wait_fd: int | None = None  # slcan with timeout 0: select(2) on it to wait
         self._slcan_queue = None  # python-can's line queue, when lines are read in one go
         self._slcan_rx = bytearray()  # bytes read but not yet a whole line
+        self._slcan_reads_left = -1  # read(2)s _poll_lines may still make (-1: any; recv_ready: 1)
 
     def _open_impl(self) -> None:
         kwargs = dict(self._bus_kwargs)
@@ -183,6 +184,19 @@ class CanLink(Link):
                 if remaining <= 0.0:
                     return None
 
+    def recv_ready(self, out: list, max_frames: int) -> None:
+        """The base class's frame-by-frame poll; on batched slcan with at most one read(2) of the
+        port: the lines it holds now. Without the bound, the poll would end with one more read
+        that finds nothing (bytes that arrive after the read wait for the next call)."""
+        if self._slcan_queue is None:
+            super().recv_ready(out, max_frames)
+            return
+        self._slcan_reads_left = 1
+        try:
+            super().recv_ready(out, max_frames)
+        finally:
+            self._slcan_reads_left = -1
+
     def _poll_fd(self, fd: int):
         """A message if one is complete, without waiting. python-can's slcan returns None for a
         line that is not a frame (the adapter's 'z' transmit acknowledgement) as it does for no
@@ -203,6 +217,10 @@ class CanLink(Link):
         for _ in range(_SLCAN_LINES_PER_POLL):
             m = _SLCAN_EOL.search(buf)
             if m is None:
+                if self._slcan_reads_left == 0:  # recv_ready's one read is done
+                    return None
+                if self._slcan_reads_left > 0:
+                    self._slcan_reads_left -= 1
                 try:  # pyserial opens the port O_NONBLOCK: one read(2), no select(2) first
                     data = os.read(fd, _SLCAN_READ)
                 except BlockingIOError:
