@@ -24,6 +24,8 @@ from firmware_protocol import Frame
 from .base import Link
 from .can_errors import classify_error_frame
 from .errors import LinkClosedError, LinkOpenError
+from .nonblocking import write_all
+from .slcan_adapter import data_frame_line
 
 _SLCAN_LINES_PER_POLL = 64  # non-frame lines read in one poll before giving the loop back
 _SLCAN_READ = 4096  # bytes read at once from an slcan port (a cycle brings ~50)
@@ -57,6 +59,9 @@ class CanLink(Link):
     difference: a line that is not ASCII is line noise, counted as ``rx_malformed``, where
     python-can's own reading raises a read error (``rx_error``, which would end the session).
     A python-can without that queue keeps the byte-at-a-time path (``slcan_batched`` False).
+    On the batched path the link also sends itself: the data-frame line python-can's ``send``
+    would format (:func:`~cpmctl.transport.slcan_adapter.data_frame_line`), in one write(2),
+    without pyserial's select(2) after it and python-can's drain (tcdrain) of the port.
 
     ``bus``: a python-can bus the caller built (e.g. a :class:`~cpmctl.transport.memory_bus.MemoryBus`)
     instead of ``can.Bus(interface, channel)``; the link owns it from ``open`` and shuts it down
@@ -80,6 +85,7 @@ class CanLink(Link):
         self._slcan_queue = None  # python-can's line queue, when lines are read in one go
         self._slcan_rx = bytearray()  # bytes read but not yet a whole line
         self._slcan_reads_left = -1  # read(2)s _poll_lines may still make (-1: any; recv_ready: 1)
+        self._slcan_torn = False  # a short write left part of a line on the port: end it first
 
     def _open_impl(self) -> None:
         kwargs = dict(self._bus_kwargs)
@@ -122,6 +128,9 @@ class CanLink(Link):
                 pass
 
     def _send_impl(self, frame: Frame) -> None:
+        if self._slcan_queue is not None:
+            self._send_slcan_line(frame)
+            return
         msg = can.Message(arbitration_id=frame.can_id, data=frame.data, is_extended_id=False,
                           check=False)
         try:
@@ -137,6 +146,26 @@ class CanLink(Link):
         except OSError as err:
             kind = "tx_buffer_full" if err.errno == errno.ENOBUFS else "tx_error"
             raise self._bus_error(kind, f"send failed: {err}") from err
+
+    def _send_slcan_line(self, frame: Frame) -> None:
+        """Batched slcan: the frame's line, as python-can's ``send`` formats it, in ONE write(2) to
+        the port. python-can's ``send`` writes through pyserial, which adds a select(2) after the
+        write, then flushes (tcdrain(3)): 40 us of CPU at the median for one frame against 19 us
+        for the write alone, and a p99 of ~300 us against 50 (docs/realtime.md). The kernel hands
+        written bytes to the adapter's driver at once; the drain only made the send wait for it."""
+        line = data_frame_line(frame)
+        if self._slcan_torn:  # end the stub a short write left, so the adapter drops only that
+            line = b"\r" + line
+            self._slcan_torn = False
+        try:
+            left = write_all(self._wait_fd, line, self.send_timeout)
+        except OSError as err:
+            kind = "tx_buffer_full" if err.errno == errno.ENOBUFS else "tx_error"
+            raise self._bus_error(kind, f"send failed: {err}") from err
+        if left:
+            self._slcan_torn = left < len(line)
+            raise self._bus_error("tx_buffer_full", f"transmit queue full: {left} of {len(line)} bytes of "
+                                                    f"the slcan line not written within {self.send_timeout:g} s")
 
     def send_error_frame(self, error_class: int, data: bytes = bytes(8)) -> None:
         """Put a SocketCAN-style error frame (class bits as in ``can_errors``) on the bus, for

@@ -34,6 +34,12 @@ MAX_LINE = 64  # longest command we accept; longer input is discarded up to the 
 _HEX = frozenset(b"0123456789abcdefABCDEF")
 
 
+def data_frame_line(frame: Frame) -> bytes:
+    """The slcan line of a standard-id data frame, ``t`` iii d dd.. CR: what an adapter delivers
+    to its host, and what python-can's slcan ``send`` writes to the adapter."""
+    return b"t%03X%d%s\r" % (frame.can_id, len(frame.data), frame.data.hex().upper().encode())
+
+
 class SlcanAdapterCore:
     """Pure slcan adapter logic: no I/O. Counters: ``commands``, ``host_frames`` (frames the
     host transmitted), ``delivered`` (frames handed to the host), ``bad_command``,
@@ -70,7 +76,7 @@ class SlcanAdapterCore:
             self._overrun = True
             return b""
         self.counters["delivered"] += 1
-        return b"t%03X%d%s\r" % (frame.can_id, len(frame.data), frame.data.hex().upper().encode())
+        return data_frame_line(frame)
 
     def _command(self, line: bytes, frames: list[Frame]) -> bytes:
         self.counters["commands"] += 1

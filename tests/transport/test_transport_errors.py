@@ -234,6 +234,8 @@ def test_host_to_a_device_that_stops_reading(kind):
         got = _receive_all(device, 0.3)
         expected = [_hb(n % 256) for n in range(sent)]
         assert got[:sent] == expected and len(got) <= sent + 1
+        host.send(_hb(7))  # the line recovered: a stub the refused frame left is dropped, not glued on
+        assert _receive_all(device, 0.3) == [_hb(7)]
 
 
 # --- CAN: error frames, foreign frames (virtual bus) ------------------------------------------

@@ -119,3 +119,37 @@ def test_an_slcan_cycle_read_is_one_read_however_many_frames_wait(monkeypatch):
         host.recv_ready(out, 64)  # the bound ends with the call: the next one reads again
         adapter.send(_hb(4))
         assert _until_arrived(host, 1) == [_hb(4)]
+
+
+def test_the_slcan_line_the_link_writes_is_the_one_python_can_writes():
+    """The batched slcan send formats the line itself (one write(2), no drain): it must be byte for
+    byte what python-can's own slcan send puts on the port, for every data length."""
+    import can
+
+    from cpmctl.transport.slcan_adapter import data_frame_line
+
+    bus = can.Bus(interface="slcan", channel="loop://", sleep_after_open=0)
+    try:
+        port = bus.serialPortOrig
+        port.read(port.in_waiting)  # the open command
+        for can_id, data in ((0x000, b""), (0x123, b"\x00"), (0x310, bytes(range(8))), (0x7FF, b"\xff\xa5\x0f")):
+            bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            written = port.read(port.in_waiting)
+            assert written == data_frame_line(fp.Frame(can_id, data)), (hex(can_id), written)
+    finally:
+        bus.shutdown()
+
+
+def test_the_slcan_send_is_one_write(monkeypatch):
+    host, adapter = open_link_pair("slcan")
+    with host, adapter:
+        import termios
+
+        writes, others, real_write = [], [], os.write
+        monkeypatch.setattr(os, "write", lambda fd, b: writes.append(bytes(b)) or real_write(fd, b))
+        monkeypatch.setattr(select, "select", lambda *a: others.append("select") or ([], [], []))
+        monkeypatch.setattr(termios, "tcdrain", lambda fd: others.append("tcdrain"))
+        host.send(_hb(5))
+        monkeypatch.undo()
+        assert writes == [b"t%03X1%02X\r" % (_hb(5).can_id, 5)] and others == []
+        assert _until_arrived(adapter, 1) == [_hb(5)]
