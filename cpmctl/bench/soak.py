@@ -14,6 +14,10 @@ session, and over the cycles the loop spun for, i.e. those that drove the motors
 of the status), and the
 CPU use of the daemon and of the emulator process per step, from ``/proc/PID/stat``.
 A run with a fault or a refused command is a defect (``defects``), never an accepted outcome.
+Each fault also says whether the emulator's own process had stopped running just before it
+(``emulator_gap_ms``, from the emulator's ``host_gaps``; docs/emulator-time.md): such a silence
+of the emulated firmware is an artefact of the host that the real microcontroller never has,
+but the daemon cannot tell it from a dead firmware, so it stays a defect.
 Top-level figures are the medians over the runs.
 """
 
@@ -31,6 +35,7 @@ from cpmctl.bench.topology import Topology, check_transport, cpu_seconds, median
 # s between status polls: the rate of `status --watch` beside it. Polls at 20 Hz, as before the
 # daemon kept the windows' worst errors, took the loop's period error p99 from ~26 us to 259-417 us
 # (docs/realtime.md, "Where the live cycle's time goes"): the observer set the figure it measured.
+EMULATOR_GAP_WINDOW_S = 0.1  # s before a fault in which a gap of the emulator is taken as its cause
 POLL_S = 0.5
 JOG_RENEW_S = 0.05  # s: a jog lease is renewed this often, as `cpmctl jog --for` does
 
@@ -126,6 +131,19 @@ def run_soak(runs: int = 3, transport: str = "serial", timeline: tuple[Step, ...
     return out
 
 
+def emulator_gap_before(fault_time: float | None, recent, window_s: float = EMULATOR_GAP_WINDOW_S) -> float | None:
+    """The longest gap [ms] of the emulator process (its status ``host_gaps.recent``: [end, length]
+    on CLOCK_MONOTONIC, the daemon's fault clock) that overlaps the ``window_s`` before a fault at
+    ``fault_time``, or None: whether the emulated firmware itself was not running just before."""
+    if fault_time is None:
+        return None
+    worst = None
+    for end, gap in recent or []:
+        if end - gap <= fault_time and end >= fault_time - window_s:
+            worst = gap if worst is None else max(worst, gap)
+    return None if worst is None else round(worst * 1e3, 1)
+
+
 class _Session:
     """One operator session on a running topology."""
 
@@ -142,6 +160,7 @@ class _Session:
         self.polls = 0
         self.poll_errors = 0
         self.step_name = "start-up"
+        self.emulator_gaps: dict = {}
 
     def play(self) -> dict:
         from cpmctl import ipc
@@ -182,6 +201,7 @@ class _Session:
                         approaches.append({"step": step.name, "judged_from_s": step.judge_after_s,
                                            "transversal_max_mm": round(max(errs.values()), 4) if errs else None,
                                            "samples": len(errs), "mode_at_end": self.status.get("mode")})
+            self._attribute_faults()
         finally:
             watch.terminate()
             try:
@@ -211,10 +231,29 @@ class _Session:
             "loop_sleeping": {k: sleeping.get(k) for k in _SUMMARY_KEYS},
             "cpu": {f"{k}_pct": (round(100.0 * c / w, 1) if w > 0 else None) for k, (c, w) in cpu_by.items()},
             "steps": steps,
+            "emulator_host_gaps": self.emulator_gaps,
             "status_polls": self.polls,
             "status_poll_errors": self.poll_errors,
             "defects": defects,
         }
+
+    def _attribute_faults(self) -> None:
+        """Ask the emulator which gaps of its own it had (``host_gaps``), and mark each fault that
+        followed one (``emulator_gap_ms``): the emulated firmware was silent because its process
+        was not running, which the real microcontroller never is (docs/emulator-time.md)."""
+        from cpmctl import ipc
+        from cpmctl.errors import TransportError
+
+        try:
+            gaps = ipc.request(self.topo.emu_sock, {"cmd": "status"}).get("host_gaps") or {}
+        except TransportError:
+            self.topo.emulator.check()
+            gaps = {}
+        self.emulator_gaps = {"count": gaps.get("count"),
+                              "longest_ms": None if gaps.get("longest_s") is None else round(gaps["longest_s"] * 1e3, 1),
+                              "recent_over_10ms": len(gaps.get("recent") or [])}
+        for f in self.faults:
+            f["emulator_gap_ms"] = emulator_gap_before(f.get("time"), gaps.get("recent"))
 
     def send(self, step: Step) -> dict:
         if step.request is None:
@@ -274,7 +313,7 @@ class _Session:
             if key not in self._seen:
                 self._seen.add(key)
                 self.faults.append({"step": step, "t_s": round(time.monotonic() - self.t0, 3),
-                                    "code": f.get("code"), "reason": f.get("reason")})
+                                    "code": f.get("code"), "reason": f.get("reason"), "time": f.get("time")})
         return st
 
     def request(self, obj: dict) -> dict:

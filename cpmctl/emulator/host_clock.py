@@ -24,11 +24,18 @@ no command: the watchdog trips at 50 ms, as on the robot.
 
 from __future__ import annotations
 
+from collections import deque
+
 LOOP_PERIOD = 0.001  # s: the serving loop's longest planned absence (its wait is at most 1 ms)
 # s: a call this much later than the previous one is a gap of the process. Well above the loop's
 # own wait and work and ordinary scheduling jitter (which the real-time catch-up handles), and
 # well below the 50 ms watchdog, so any absence that could trip it is seen.
 GAP_MIN = 0.005
+# The gaps of at least RECENT_MIN are also kept with the host time they ended at (the last
+# RECENT_KEPT of them), so a controller's fault can be matched with a time the emulator itself did
+# not run: both processes read the same CLOCK_MONOTONIC (the soak does this, cpmctl/bench/soak.py).
+RECENT_MIN = 0.010
+RECENT_KEPT = 64
 
 
 class HostGapClock:
@@ -46,6 +53,7 @@ class HostGapClock:
         self.credited_periods = 0
         self.last_gap_at: float | None = None  # firmware time of the last gap
         self._last_wall: float | None = None
+        self.recent: deque[tuple[float, float]] = deque(maxlen=RECENT_KEPT)  # (host time at its end, gap) [s]
         self._credit_left = 0  # periods the current gap may still give back to queued commands
 
     def now(self, wall: float) -> float:
@@ -64,6 +72,8 @@ class HostGapClock:
             self.total += gap
             self.longest = max(self.longest, gap)
             self.last_gap_at = self.now(wall)
+            if gap >= RECENT_MIN:
+                self.recent.append((wall, gap))
             self._credit_left = int(gap / self.period + 1e-9)
         return gap
 
@@ -81,4 +91,6 @@ class HostGapClock:
     def status(self) -> dict:
         return {"detect": self.detect, "count": self.count, "longest_s": self.longest, "total_s": self.total,
                 "removed_s": self.removed, "credited_periods": self.credited_periods,
-                "last_at_s": self.last_gap_at, "min_gap_s": self.gap_min}
+                "last_at_s": self.last_gap_at, "min_gap_s": self.gap_min,
+                # [host monotonic time at its end s, length s] of the last gaps >= RECENT_MIN
+                "recent": [[round(end, 6), round(gap, 6)] for end, gap in self.recent]}

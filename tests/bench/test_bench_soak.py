@@ -130,3 +130,16 @@ def test_an_approach_is_judged_on_every_window_that_ends_after_its_judging_time_
     not_judged: dict[float, float] = {}
     _Session._judge(Step("stop", {"cmd": "stop"}, 5.0), t0, first, not_judged)
     assert not_judged == {}
+
+
+def test_a_fault_is_matched_with_a_gap_of_the_emulator_just_before_it():
+    from cpmctl.bench.soak import emulator_gap_before
+
+    recent = [[10.000, 0.012], [20.040, 0.038], [20.050, 0.011], [30.5, 0.5]]
+    # ENCODER_STALE at 20.041: the emulator had not run from 20.002 to 20.040 (and 20.039-20.050
+    # ends after the fault but began before it)
+    assert emulator_gap_before(20.041, recent) == 38.0
+    assert emulator_gap_before(15.0, recent) is None  # nothing in the 0.1 s before
+    assert emulator_gap_before(29.9, recent) is None  # a gap that began after the fault
+    assert emulator_gap_before(30.2, recent) == 500.0  # inside a long one
+    assert emulator_gap_before(None, recent) is None and emulator_gap_before(20.041, None) is None

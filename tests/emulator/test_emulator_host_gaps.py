@@ -183,3 +183,26 @@ def test_gap_threshold_and_units():
     assert gap == pytest.approx(0.039) and clk.now(2.0) == pytest.approx(2.0 - 0.039)
     assert clk.credit(10) == 10 and clk.removed == pytest.approx(0.029)
     assert clk.credit(100) == 29 and clk.removed == pytest.approx(0.0, abs=1e-12)  # never more than the gap
+
+
+def test_the_recent_gaps_keep_their_host_end_time_from_10_ms():
+    """So a controller's fault can be matched with a time the emulator did not run (the soak):
+    each gap of at least RECENT_MIN is kept as [host time at its end, length]; shorter ones are
+    counted only."""
+    from cpmctl.emulator.host_clock import RECENT_KEPT, RECENT_MIN
+
+    clk = HostGapClock(0.001)
+    clk.observe(100.0)
+    clk.observe(100.0 + 0.001 + 0.008)  # an 8 ms gap: counted, not kept
+    clk.observe(100.5)
+    clk.observe(100.5 + 0.001 + 0.037)  # 37 ms, ending at 100.538
+    st = clk.status()
+    assert st["count"] == 3 and len(st["recent"]) == 2
+    end, gap = st["recent"][-1]
+    assert end == pytest.approx(100.538) and gap == pytest.approx(0.037) and gap >= RECENT_MIN
+    t = 101.0
+    for _ in range(RECENT_KEPT + 5):
+        clk.observe(t)
+        t += 0.001 + 0.02
+        clk.observe(t)
+    assert len(clk.status()["recent"]) == RECENT_KEPT  # bounded
