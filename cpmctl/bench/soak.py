@@ -35,9 +35,9 @@ from cpmctl.bench.topology import Topology, check_transport, cpu_seconds, median
 # s between status polls: the rate of `status --watch` beside it. Polls at 20 Hz, as before the
 # daemon kept the windows' worst errors, took the loop's period error p99 from ~26 us to 259-417 us
 # (docs/realtime.md, "Where the live cycle's time goes"): the observer set the figure it measured.
-EMULATOR_GAP_WINDOW_S = 0.1  # s before a fault in which a gap of the emulator is taken as its cause
 POLL_S = 0.5
 JOG_RENEW_S = 0.05  # s: a jog lease is renewed this often, as `cpmctl jog --for` does
+EMULATOR_GAP_WINDOW_S = 0.1  # s before a fault in which a gap of the emulator is taken as its cause
 
 
 @dataclass(frozen=True)
