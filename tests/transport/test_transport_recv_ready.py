@@ -48,12 +48,16 @@ def test_recv_ready_takes_what_arrived_in_order_counted_and_tapped(kind):
         assert more == []
 
 
-def test_a_serial_cycle_read_is_one_read_however_many_frames_wait(monkeypatch):
-    host, device = open_link_pair("serial")
+@pytest.mark.parametrize("kind", ["serial", "slcan"])
+def test_a_cycle_read_is_one_read_however_many_frames_wait(monkeypatch, kind):
+    host, device = open_link_pair(kind)
     with host, device:
+        fd = host._fd if kind == "serial" else host._wait_fd
+        if kind == "slcan":
+            assert host.slcan_batched
         for n in range(1, 4):
             device.send(_hb(n))
-        assert select.select([host._fd], [], [], 2.0)[0]
+        assert select.select([fd], [], [], 2.0)[0]
         time.sleep(0.05)  # all three are in the tty
         reads, real_read = [], os.read
         monkeypatch.setattr(os, "read", lambda fd, k: reads.append(fd) or real_read(fd, k))
@@ -61,6 +65,9 @@ def test_a_serial_cycle_read_is_one_read_however_many_frames_wait(monkeypatch):
         host.recv_ready(out, 64)
         monkeypatch.undo()
         assert out == [_hb(1), _hb(2), _hb(3)] and len(reads) == 1
+        host.recv_ready(out, 64)  # the bound ends with the call: the next one reads again
+        device.send(_hb(4))
+        assert _until_arrived(host, 1) == [_hb(4)]
 
 
 def test_recv_ready_stops_at_max_frames_and_the_rest_comes_next():
@@ -100,25 +107,6 @@ def test_the_frames_before_an_error_are_still_taken():
     assert fw.bus_error and "bus-off" in fw.bus_error and fw.link_error is None
     fw = FirmwareSession(_FramesThenError([a, b], LinkBusError("fake", "rx_error", "read failed", 1)))
     assert fw.receive(1.0) is not None and fw.link_error and fw.bus_error is None
-
-
-def test_an_slcan_cycle_read_is_one_read_however_many_frames_wait(monkeypatch):
-    host, adapter = open_link_pair("slcan")
-    with host, adapter:
-        assert host.slcan_batched
-        for n in range(1, 4):
-            adapter.send(_hb(n))
-        assert select.select([host._wait_fd], [], [], 2.0)[0]
-        time.sleep(0.05)
-        reads, real_read = [], os.read
-        monkeypatch.setattr(os, "read", lambda fd, k: reads.append(fd) or real_read(fd, k))
-        out: list = []
-        host.recv_ready(out, 64)
-        monkeypatch.undo()
-        assert out == [_hb(1), _hb(2), _hb(3)] and len(reads) == 1
-        host.recv_ready(out, 64)  # the bound ends with the call: the next one reads again
-        adapter.send(_hb(4))
-        assert _until_arrived(host, 1) == [_hb(4)]
 
 
 def test_the_slcan_line_the_link_writes_is_the_one_python_can_writes():
