@@ -24,16 +24,26 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import termios
 import time
 import tty
 
 import numpy as np
 
+from cpmctl.transport.serial_link import set_one_byte_minimum
+
 WORK_ITERATIONS = 4000  # ~40 us of the workload below on the project's 2-core VMs
 FRAME = bytes(range(1, 21))  # 20 bytes: a serial-framed VOLTAGE_CMD is 16
 # the other end: drain the pty master until it is closed (EIO when the slave side goes)
-_READER = "import os, sys\nfd = int(sys.argv[1])\nwhile True:\n    try:\n        if not os.read(fd, 4096):\n            break\n    except OSError:\n        break\n"
+_READER = """
+import os, sys
+fd = int(sys.argv[1])
+while True:
+    try:
+        if not os.read(fd, 4096):
+            break
+    except OSError:
+        break
+"""
 
 
 def _workload():
@@ -68,10 +78,7 @@ def measure_cycle_floor(seconds: float, rate_hz: float, spin_us: float, cpus: se
     before = os.sched_getaffinity(0)
     try:
         tty.setraw(slave)
-        attrs = termios.tcgetattr(slave)
-        attrs[6][termios.VMIN] = 1
-        attrs[6][termios.VTIME] = 0
-        termios.tcsetattr(slave, termios.TCSANOW, attrs)
+        set_one_byte_minimum(slave)  # the tty as the serial link polls it
         os.set_blocking(slave, False)
         reader = subprocess.Popen([sys.executable, "-c", _READER, str(master)], pass_fds=(master,))
         os.close(master)

@@ -49,7 +49,7 @@ class SerialLink(FramedStreamLink):
         except Exception:  # loop:// and other URL handlers have no descriptor
             fd = None
         self._port, self._fd = port, fd
-        self._eof_means_gone = fd is not None and _one_byte_minimum(fd)
+        self._eof_means_gone = fd is not None and set_one_byte_minimum(fd)
         self._reset_stream()
 
     def _close_impl(self) -> None:
@@ -133,7 +133,7 @@ class SerialLink(FramedStreamLink):
                                                     f"written within {self.write_timeout:g} s")
 
 
-def _one_byte_minimum(fd: int) -> bool:
+def set_one_byte_minimum(fd: int) -> bool:
     """Set VMIN = 1, VTIME = 0 on a tty descriptor (pyserial leaves 0, 0), so that a non-blocking
     read(2) of an empty tty fails with EAGAIN instead of returning 0 bytes; 0 bytes then means the
     line hung up. True if done; False for a descriptor that is not a tty (socket://)."""
