@@ -249,8 +249,9 @@ class _Session:
         except TransportError:
             self.topo.emulator.check()
             gaps = {}
+        longest = gaps.get("longest_s")
         self.emulator_gaps = {"count": gaps.get("count"),
-                              "longest_ms": None if gaps.get("longest_s") is None else round(gaps["longest_s"] * 1e3, 1),
+                              "longest_ms": None if longest is None else round(longest * 1e3, 1),
                               "recent_over_10ms": len(gaps.get("recent") or [])}
         for f in self.faults:
             f["emulator_gap_ms"] = emulator_gap_before(f.get("time"), gaps.get("recent"))
